@@ -1,0 +1,3 @@
+from dlpprep.cli import main
+
+main()

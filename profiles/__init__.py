@@ -1,0 +1,1 @@
+"""Bundled printer and resin profiles (data only); installed as ``dlpprep.bundled_profiles``."""

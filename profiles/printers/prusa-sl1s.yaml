@@ -1,0 +1,40 @@
+# Original Prusa SL1S SPEED. The display is 2560 x 1620 px (128 x 81 mm) mounted in portrait:
+# PrusaSlicer writes each layer PNG 1620 px wide x 2560 px tall, which is what resolution_px
+# gives here (the image as sent). Build-area x is the PNG's width.
+vendor: Prusa Research
+model: Original Prusa SL1S SPEED
+technology: msla
+machine_type: SL1S
+archive_format: sl1
+notes: Uses the SL1 archive format (dlpprep build --format sl1).
+projector:
+  resolution_px: [1620, 2560]
+  pixel_pitch_um: [50, 50]
+  mirror_x: false
+  mirror_y: false
+  orientation: portrait
+  source: PrusaSlicer 2.5 PrusaResearch.ini [printer:Original Prusa SL1S SPEED] (display_width 128, display_height 81, display_pixels_x 2560, display_pixels_y 1620, display_orientation portrait, display_mirror_x 1)
+build:
+  area_mm: [81, 128]
+  max_height_mm: 150
+  layer_heights_um: [25, 35, 50, 100]
+  source: PrusaSlicer 2.5 PrusaResearch.ini (max_print_height 150)
+light:
+  wavelength_nm: 405
+  irradiance_mw_dm2: 350
+  nominal: true
+exposure:
+  layer_s: 2
+  burn_in_layers: 10
+  burn_in_s: 25
+  fade_layers: 10
+  source: PrusaSlicer 2.5 PrusaResearch.ini (exposure limits 1-120 s, initial 1-300 s); values nominal
+motion:
+  lift_mm: 5
+  lift_speed_mm_min: 300
+  retract_speed_mm_min: 300
+  wait_before_exposure_s: 1
+  nominal: true
+serial:
+  baud: 115200
+  nominal: true
