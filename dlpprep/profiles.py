@@ -223,7 +223,7 @@ def format_validation_error(
         hint = _did_you_mean(str(err["loc"][-1]), _keys_at(model, err["loc"])) if model else None
         if hint:
             return f"{where}: unknown key (did you mean '{hint}'?)"
-        return f"{where}: unknown key (remove it; docs/job-file.md and docs/profiles.md list the keys)"
+        return f"{where}: unknown key (remove it; docs/job-file.md lists the keys)"
     msg = err["msg"].removeprefix("Value error, ")
     return f"{where}: {msg}"
 

@@ -1,0 +1,301 @@
+"""Build: resolve a job into a slice setup, render its layers (in parallel), write the archive.
+
+Layers are rendered in worker processes and written in order by the parent, one at a time, so
+memory is a few layers whatever the layer count. Nothing large crosses between processes: the
+setup is inherited once, each layer comes back as its PNG bytes and a tiny top-view sample.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dlpprep.design import design_scaffold
+from dlpprep.design.architecture import Design
+from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
+from dlpprep.errors import JobError
+from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord
+from dlpprep.export.png import encode_gray, encode_rgb
+from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
+from dlpprep.job import JobSpec
+from dlpprep.placement import orientation_matrix, place
+from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
+from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup
+
+MIN_FEATURE_PX = 3  # vendor guidance: features ≥ 3 × pixel
+
+
+@dataclass
+class ResolvedJob:
+    """A validated job with everything looked up: profile, design, shape, placement, plan."""
+
+    spec: JobSpec
+    base_dir: Path
+    printer: PrinterProfile
+    resin: ResinProfile | None
+    design: Design | None
+    setup: SliceSetup
+    plan: ExposurePlan
+    output: Path
+    format: str
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def layer_count(self) -> int:
+        return self.setup.layer_count
+
+    def info(self) -> dict[str, Any]:
+        """The job's record for dlpprep.json (no clock time, no absolute paths)."""
+        pl = self.setup.placement
+        return {
+            "job": self.spec.model_dump(mode="json"),
+            "design": self.design.to_dict() if self.design else None,
+            "placement": pl.to_dict(),
+            "pixel_window": list(Slicer(self.setup).window),
+            "antialias": self.setup.antialias,
+        }
+
+
+def shape_from_spec(spec: JobSpec, base_dir: Path) -> Shape:
+    """The object of the job as something the slicer can sample."""
+    o = spec.object
+    kind = o.kind
+    if kind == "box":
+        return ImplicitShape(Box(tuple(o.box.size_mm)))
+    if kind == "sphere":
+        return ImplicitShape(Sphere(o.sphere.diameter_mm))
+    if kind == "cylinder":
+        return ImplicitShape(Cylinder(o.cylinder.diameter_mm, o.cylinder.height_mm))
+    if kind == "ellipsoid":
+        return ImplicitShape(Ellipsoid(tuple(o.ellipsoid.size_mm)))
+    try:
+        from dlpprep.design.mesh import load_mesh_shape
+    except ModuleNotFoundError as e:  # pragma: no cover - until mesh support lands
+        raise JobError("mesh objects are not supported by this build", field="object.mesh") from e
+    return load_mesh_shape(o.mesh, base_dir)
+
+
+def resolve(
+    spec: JobSpec,
+    base_dir: Path,
+    output: str | Path | None = None,
+    fmt: str | None = None,
+) -> ResolvedJob:
+    """Look up profiles, solve the design, place the part; every check before any slicing."""
+    printer = load_printer(spec.printer, spec.printer_overrides or None, base_dir)
+    resin = load_resin(spec.resin, base_dir=base_dir) if spec.resin else None
+    design = None
+    if spec.scaffold is not None:
+        sc = spec.scaffold
+        design = design_scaffold(sc.type, sc.pore_um, sc.strut_um, sc.porosity, sc.method)
+    shape = shape_from_spec(spec, base_dir)
+    rotation = orientation_matrix(
+        spec.orientation if isinstance(spec.orientation, str) else spec.orientation.model_dump()
+    )
+    lo, hi = shape.bounds(rotation)
+    ix, iy = printer.image_extent_mm
+    area = (min(printer.build.area_mm[0], ix), min(printer.build.area_mm[1], iy))
+    placement = place(lo, hi, rotation, area, printer.build.max_height_mm, spec.position_mm)
+    layer_mm = spec.layer_um / 1000.0
+    sc = spec.scaffold
+    setup = SliceSetup(
+        printer=printer,
+        shape=shape,
+        placement=placement,
+        layer_mm=layer_mm,
+        design=design,
+        frame=sc.frame if sc else "part",
+        origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
+        antialias=spec.slicing.antialias,
+        supersample=spec.slicing.supersample,
+    )
+    e = spec.exposure
+    plan = plan_for(
+        printer,
+        e.layer_s,
+        e.burn_in.layers if e.burn_in else None,
+        e.burn_in.s if e.burn_in else None,
+    )
+    fmt = fmt or spec.output.format or printer.archive_format
+    if fmt not in WRITERS:
+        raise JobError(
+            f"unknown format '{fmt}'", field="output.format",
+            fix="choose one of " + ", ".join(sorted(WRITERS)),
+        )
+    if output is not None:
+        out = Path(output)
+    elif spec.output.path:
+        out = Path(spec.output.path)
+        out = out if out.is_absolute() else base_dir / out
+    else:
+        out = Path.cwd() / (spec.name + WRITERS[fmt].suffix)
+    job = ResolvedJob(spec, base_dir, printer, resin, design, setup, plan, out, fmt)
+    job.warnings += _check(job)
+    return job
+
+
+def _check(job: ResolvedJob) -> list[str]:
+    """Warnings a user should read before printing (never fatal here)."""
+    out: list[str] = []
+    pr, spec = job.printer, job.spec
+    if spec.layer_um not in pr.build.layer_heights_um:
+        out.append(
+            f"layer_um {spec.layer_um:g} is not among the printer's layer heights "
+            f"{[float(v) for v in pr.build.layer_heights_um]}"
+        )
+    if job.design is not None:
+        pitch_um = max(pr.projector.pixel_pitch_um)
+        for what, size in (("strut", job.design.strut_um), ("pore", job.design.pore_um)):
+            px = size / pitch_um
+            if px < MIN_FEATURE_PX:
+                out.append(
+                    f"designed {what} {size:.0f} µm is {px:.1f} pixels at {pitch_um:g} µm: under "
+                    f"{MIN_FEATURE_PX} pixels it may not print (realised about "
+                    f"{max(1, round(px)) * pitch_um:.0f} µm)"
+                )
+            if size < spec.layer_um * MIN_FEATURE_PX:
+                out.append(
+                    f"designed {what} {size:.0f} µm spans under {MIN_FEATURE_PX} layers of "
+                    f"{spec.layer_um:g} µm"
+                )
+    return out
+
+
+# ------------------------------------------------------------------------------ rendering
+
+_WORKER: Slicer | None = None
+_THUMB_STEP = 1
+
+
+@dataclass
+class RenderedLayer:
+    index: int
+    png: bytes
+    solid_px: float
+    sha256: str
+    top: np.ndarray  # coarse boolean sample of the layer, for the preview
+
+
+def _thumb_step(printer: PrinterProfile, max_side: int = 400) -> int:
+    return max(1, math.ceil(max(printer.resolution) / max_side))
+
+
+def _init_worker(setup: SliceSetup, step: int) -> None:
+    global _WORKER, _THUMB_STEP
+    _WORKER = Slicer(setup)
+    _THUMB_STEP = step
+
+
+def _render(k: int) -> RenderedLayer:
+    assert _WORKER is not None
+    img = _WORKER.layer(k)
+    png = encode_gray(img)
+    r0, r1, c0, c1 = _WORKER.window
+    solid = float(np.count_nonzero(img)) if _WORKER.setup.antialias == "none" else (
+        float(img.sum(dtype=np.uint64)) / 255.0
+    )
+    top = img[:: _THUMB_STEP, :: _THUMB_STEP] > 127
+    return RenderedLayer(k, png, solid, hashlib.sha256(png).hexdigest(), top)
+
+
+def render_layers(setup: SliceSetup, jobs: int = 1, step: int = 8) -> Iterator[RenderedLayer]:
+    """Layers in order, rendered by ``jobs`` processes (1: in this process)."""
+    n = setup.layer_count
+    if jobs <= 1 or n < 4:
+        _init_worker(setup, step)
+        for k in range(n):
+            yield _render(k)
+        return
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    with ctx.Pool(jobs, initializer=_init_worker, initargs=(setup, step)) as pool:
+        chunk = max(1, min(8, n // (jobs * 8)))
+        yield from pool.imap(_render, range(n), chunksize=chunk)
+
+
+def preview_png(height_map: np.ndarray, layers: int) -> bytes:
+    """Top view coloured by height (dark blue at the platform → yellow at the top)."""
+    h = height_map.astype(np.float32)
+    solid = h >= 0
+    t = np.where(solid, (h + 1) / max(1, layers), 0.0)
+    rgb = np.zeros((*h.shape, 3), dtype=np.float32)
+    rgb[..., 0] = 40 + 215 * t
+    rgb[..., 1] = 50 + 170 * t
+    rgb[..., 2] = 140 - 100 * t
+    rgb[~solid] = (24, 24, 28)
+    return encode_rgb(rgb.astype(np.uint8))
+
+
+@dataclass
+class BuildResult:
+    path: Path
+    layers: int
+    bytes: int
+    seconds: float
+    volume_mm3: float
+    print_time_s: float
+    records: list[LayerRecord]
+
+
+def build(
+    job: ResolvedJob,
+    jobs: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> BuildResult:
+    """Render every layer and write the archive atomically; returns what was written."""
+    t0 = time.perf_counter()
+    setup, pr = job.setup, job.printer
+    n = setup.layer_count
+    jobs = jobs or job.spec.slicing.jobs or os.cpu_count() or 1
+    step = _thumb_step(pr)
+    meta = ArchiveMeta(
+        name=job.spec.name,
+        printer=pr,
+        layer_mm=setup.layer_mm,
+        layer_count=n,
+        plan=job.plan,
+        resin_name=job.resin.name if job.resin else None,
+        info=job.info(),
+    )
+    px, py = pr.pixel_pitch_mm
+    voxel = px * py * setup.layer_mm
+    records: list[LayerRecord] = []
+    height_map: np.ndarray | None = None
+    writer = WRITERS[job.format](job.output, meta)
+    try:
+        for r in render_layers(setup, jobs, step):
+            writer.add_layer(r.index, r.png)
+            records.append(
+                LayerRecord(r.index, setup.layer_z(r.index), job.plan.time_s(r.index),
+                            r.solid_px, r.sha256)
+            )
+            if height_map is None:
+                height_map = np.full(r.top.shape, -1, dtype=np.int32)
+            height_map[r.top] = r.index
+            if progress:
+                progress(r.index + 1, n)
+        volume = sum(r.solid_px for r in records) * voxel
+        totals = ArchiveTotals(
+            volume_mm3=volume,
+            print_time_s=estimate_print_time_s(pr, job.plan, n),
+            preview_png=preview_png(height_map, n),
+            records=records,
+        )
+        path = writer.finish(totals)
+    except BaseException:
+        writer.abort()
+        raise
+    size = path.stat().st_size if path.is_file() else sum(
+        f.stat().st_size for f in path.iterdir()
+    )
+    return BuildResult(path, n, size, time.perf_counter() - t0, volume, totals.print_time_s,
+                       records)
+

@@ -1,0 +1,197 @@
+"""Core subcommands: ``design``, ``build``, ``profiles``."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import click
+import yaml
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+from dlpprep.design import ARCHITECTURES, design_scaffold
+from dlpprep.errors import DlpprepError
+
+err_console = Console(stderr=True, highlight=False)
+out_console = Console(highlight=False)
+
+
+def _human_bytes(n: float) -> str:
+    for unit in ("B", "KB", "MB", "GB"):
+        if n < 1024 or unit == "GB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024
+    return f"{n:.1f} GB"
+
+
+@click.command()
+@click.option("--pore-um", type=float, help="pore size along [111], µm")
+@click.option("--strut-um", type=float, help="strut size along [111], µm")
+@click.option("--porosity", type=float, help="void volume fraction, 0..1")
+@click.option("--type", "type_", default="gyroid", show_default=True,
+              type=click.Choice(sorted(ARCHITECTURES)), help="architecture")
+@click.option("--method", default="exact", show_default=True,
+              type=click.Choice(["exact", "paper"]),
+              help="exact closed form, or the paper's polynomial fits (eq. 7–12)")
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
+    """Solve a scaffold design from any two of pore size, strut size and porosity."""
+    d = design_scaffold(type_, pore_um, strut_um, porosity, method, field_prefix="design")
+    if as_json:
+        click.echo(json.dumps(d.to_dict(), indent=2))
+        return
+    t = Table(title=f"{d.type} design ({d.method} method)", show_header=False)
+    t.add_row("level constant C", f"{d.level_constant:.4f}")
+    n = d.period_coefficient_per_mm
+    t.add_row("period coefficient N", f"{n:.4f} rad/mm = {n / math.pi:.4f}π")
+    t.add_row("cell size a = 2π/N", f"{d.cell_size_mm:.4f} mm")
+    t.add_row("porosity", f"{d.porosity:.4f}  (solid {1 - d.porosity:.4f})")
+    t.add_row("pore size [111]", f"{d.pore_um:.1f} µm")
+    t.add_row("strut size [111]", f"{d.strut_um:.1f} µm")
+    out_console.print(t)
+
+
+@click.command()
+@click.argument("job_file", type=click.Path(dir_okay=False, path_type=str))
+@click.option("-o", "--output", type=click.Path(path_type=str),
+              help="archive path (default: output.path of the job)")
+@click.option("--format", "fmt", type=click.Choice(["zip", "sl1", "png"]),
+              help="archive format (default: output.format of the job, else the printer's)")
+@click.option("-j", "--jobs", type=click.IntRange(1, 256),
+              help="worker processes (default: number of cores)")
+@click.option("--antialias", type=click.Choice(["none", "gradient", "supersample"]),
+              help="override slicing.antialias of the job")
+@click.option("--strict", is_flag=True, help="treat print-readiness issues as errors")
+@click.option("-q", "--quiet", is_flag=True, help="no progress bar")
+def build(job_file, output, fmt, jobs, antialias, strict, quiet) -> None:
+    """Slice JOB_FILE into a print archive (ChiTuBox zip, SL1 or PNG folder)."""
+    from dlpprep.build import build as run_build
+    from dlpprep.build import resolve
+    from dlpprep.job import load_job
+
+    spec, base = load_job(job_file)
+    if antialias:
+        spec.slicing.antialias = antialias
+    job = resolve(spec, base, output, fmt)
+    pl = job.setup.placement
+    size = pl.hi - pl.lo
+    err_console.print(
+        f"[bold]{spec.name}[/]: {job.printer.id}, part {size[0]:.2f} × {size[1]:.2f} × "
+        f"{size[2]:.2f} mm at {_orientation_label(spec.orientation)}, "
+        f"{job.layer_count} layers of {spec.layer_um:g} µm → {job.format}"
+    )
+    for w in job.warnings:
+        err_console.print(f"[yellow]warning:[/] {w}")
+    with Progress(
+        TextColumn("slicing"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("layers"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        disable=quiet,
+        transient=False,
+    ) as bar:
+        task = bar.add_task("slice", total=job.layer_count)
+        result = run_build(job, jobs, lambda done, total: bar.update(task, completed=done))
+    rate = result.layers / result.seconds if result.seconds > 0 else float("inf")
+    lines = [
+        f"wrote {result.path} ({_human_bytes(result.bytes)}, {result.layers} layers, "
+        f"{result.seconds:.1f} s, {rate:.0f} layers/s)",
+        f"solid volume {result.volume_mm3:.1f} mm³ ({result.volume_mm3 / 1000:.3f} ml resin), "
+        f"estimated print time {_hms(result.print_time_s)}",
+    ]
+    if job.design:
+        d = job.design
+        lines.append(
+            f"design: C = {d.level_constant:.4f}, N = {d.period_coefficient_per_mm / math.pi:.4f}π"
+            f" rad/mm, cell {d.cell_size_mm:.3f} mm, porosity {d.porosity:.4f}"
+        )
+    for line in lines:
+        err_console.print(line)
+    _after_build_checks(job, result, strict)
+
+
+def _after_build_checks(job, result, strict: bool) -> None:
+    """Print-readiness checks on the written archive, where the inspect module provides them."""
+    try:
+        from dlpprep.inspect.checks import post_build_report
+    except ModuleNotFoundError as e:
+        if e.name and e.name.startswith("dlpprep.inspect"):
+            return
+        raise
+    issues = post_build_report(job, result, err_console)
+    if strict and issues:
+        raise DlpprepError(
+            f"{len(issues)} print-readiness issue(s) found (see above)", field="--strict",
+            fix="fix the design or build without --strict",
+        )
+
+
+def _orientation_label(o) -> str:
+    if isinstance(o, str):
+        return o if o == "vertical" else f"{o}°"
+    return f"rx {o.rx:g}°, ry {o.ry:g}°, rz {o.rz:g}°"
+
+
+def _hms(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+@click.group()
+def profiles() -> None:
+    """List and show printer and resin profiles."""
+
+
+@profiles.command("list")
+def profiles_list() -> None:
+    """List the printer and resin profiles that can be named in a job."""
+    from dlpprep.profiles import available, load_printer, load_resin
+
+    t = Table(title="printers")
+    for col in ("id", "model", "resolution", "pixel", "build area × height"):
+        t.add_column(col)
+    for pid in available("printers"):
+        try:
+            p = load_printer(pid)
+        except DlpprepError as e:
+            t.add_row(pid, f"[red]invalid: {e}[/]", "", "", "")
+            continue
+        (rx, ry), (ux, uy) = p.resolution, p.projector.pixel_pitch_um
+        (ax, ay), hz = p.build.area_mm, p.build.max_height_mm
+        t.add_row(pid, f"{p.vendor} {p.model}", f"{rx} × {ry}", f"{ux:g} × {uy:g} µm",
+                  f"{ax:g} × {ay:g} × {hz:g} mm")
+    out_console.print(t)
+    t = Table(title="resins")
+    for col in ("id", "name", "Dp µm", "Ec mJ/cm²"):
+        t.add_column(col)
+    for rid in available("resins"):
+        r = load_resin(rid)
+        t.add_row(rid, r.name, f"{r.penetration_depth_um:g}", f"{r.critical_energy_mj_cm2:g}")
+    out_console.print(t)
+
+
+@profiles.command("show")
+@click.argument("profile_id")
+def profiles_show(profile_id: str) -> None:
+    """Print one profile (printer or resin) as validated YAML."""
+    from dlpprep.profiles import available, load_printer, load_resin
+
+    if profile_id in available("resins") and profile_id not in available("printers"):
+        model = load_resin(profile_id)
+    else:
+        model = load_printer(profile_id)
+    sys.stdout.write(yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False,
+                                    allow_unicode=True))

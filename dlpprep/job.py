@@ -1,0 +1,172 @@
+"""The job file (YAML): schema, validation and loading.
+
+This schema is the user's contract (docs/job-file.md). Unknown keys are errors with a
+"did you mean" hint; relative paths resolve against the job file's folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from dlpprep.errors import JobError
+from dlpprep.profiles import format_validation_error
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+def _positive3(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    if min(v) <= 0:
+        raise ValueError("sizes must be positive")
+    return v
+
+
+class BoxSpec(_Strict):
+    size_mm: tuple[float, float, float]
+    _pos = field_validator("size_mm")(_positive3)
+
+
+class EllipsoidSpec(_Strict):
+    size_mm: tuple[float, float, float]
+    _pos = field_validator("size_mm")(_positive3)
+
+
+class SphereSpec(_Strict):
+    diameter_mm: float = Field(gt=0)
+
+
+class CylinderSpec(_Strict):
+    diameter_mm: float = Field(gt=0)
+    height_mm: float = Field(gt=0)
+
+
+class MeshSpec(_Strict):
+    path: str
+    units: Literal["mm", "cm", "m", "in", "um"] = "mm"
+    scale: float = Field(gt=0, default=1.0)
+
+
+SHAPE_KINDS = ("box", "cylinder", "sphere", "ellipsoid", "mesh")
+
+
+class ObjectSpec(_Strict):
+    """Exactly one shape."""
+
+    box: BoxSpec | None = None
+    cylinder: CylinderSpec | None = None
+    sphere: SphereSpec | None = None
+    ellipsoid: EllipsoidSpec | None = None
+    mesh: MeshSpec | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ObjectSpec:
+        given = [k for k in SHAPE_KINDS if getattr(self, k)]
+        if len(given) != 1:
+            raise ValueError(
+                "give exactly one of box, cylinder, sphere, ellipsoid, mesh"
+                + (f" (got {', '.join(given)})" if given else "")
+            )
+        return self
+
+    @property
+    def kind(self) -> str:
+        return next(k for k in SHAPE_KINDS if getattr(self, k))
+
+
+class ScaffoldSpec(_Strict):
+    type: str = "gyroid"
+    pore_um: float | None = None
+    strut_um: float | None = None
+    porosity: float | None = None
+    method: Literal["exact", "paper"] = "exact"
+    frame: Literal["part", "machine"] = Field(
+        default="part", description="lattice fixed to the part (rotates with it) or the printer"
+    )
+    origin_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class Rotation(_Strict):
+    rx: float = 0.0
+    ry: float = 0.0
+    rz: float = 0.0
+
+
+class BurnIn(_Strict):
+    layers: int = Field(ge=0)
+    s: float = Field(gt=0)
+
+
+class ExposureSpec(_Strict):
+    layer_s: float | None = Field(default=None, gt=0)
+    burn_in: BurnIn | None = None
+
+
+class OutputSpec(_Strict):
+    path: str | None = None
+    format: Literal["zip", "sl1", "png"] | None = None
+
+
+class SlicingSpec(_Strict):
+    antialias: Literal["none", "gradient", "supersample"] = "none"
+    supersample: int = Field(default=4, ge=2, le=16)
+    jobs: int | None = Field(default=None, ge=1, description="worker processes; default: cores")
+
+
+class JobSpec(_Strict):
+    name: str = Field(min_length=1)
+    printer: str
+    printer_overrides: dict[str, Any] = Field(default_factory=dict)
+    resin: str | None = None
+    object: ObjectSpec
+    scaffold: ScaffoldSpec | None = None
+    orientation: Literal["vertical", "45", "90"] | Rotation = "vertical"
+    position_mm: tuple[float, float] | None = None
+    layer_um: float = Field(default=50.0, gt=0, le=1000)
+    exposure: ExposureSpec = Field(default_factory=ExposureSpec)
+    output: OutputSpec = Field(default_factory=OutputSpec)
+    slicing: SlicingSpec = Field(default_factory=SlicingSpec)
+
+    @field_validator("orientation", mode="before")
+    @classmethod
+    def _orientation_str(cls, v: Any) -> Any:
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            if float(v) in (45.0, 90.0):
+                return str(int(v))
+            if float(v) == 0.0:
+                return "vertical"
+            raise ValueError("use vertical, 45, 90 or {rx, ry, rz} for other angles")
+        return v
+
+
+def parse_job(data: Any, base_dir: Path | None = None, source: str = "job") -> tuple[JobSpec, Path]:
+    """Validate a job mapping; return it with the folder that relative paths resolve against."""
+    if not isinstance(data, dict):
+        raise JobError(f"{source} must be a mapping of keys (see docs/job-file.md)")
+    try:
+        spec = JobSpec.model_validate(data)
+    except ValidationError as e:
+        raise JobError(format_validation_error(e, "", JobSpec)) from None
+    return spec, (base_dir or Path.cwd())
+
+
+def load_job(path: str | Path) -> tuple[JobSpec, Path]:
+    """Read and validate a job file; relative paths in it resolve against its folder."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise JobError(f"job file not found: {p}", fix="check the path") from None
+    except OSError as e:
+        raise JobError(f"cannot read job file {p}: {e.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise JobError(f"{p} is not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+    return parse_job(data, p.resolve().parent, str(p))

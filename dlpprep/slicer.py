@@ -1,0 +1,230 @@
+"""Slicer: sample the scaffold field directly at each layer's mid-plane and pixel centres.
+
+Layer k covers ``[k·h, (k+1)·h]`` and is sampled at ``z = (k+½)·h``; pixel (row i, col j) has its
+centre at ``x = (j+½)·p_x``, ``y = (i+½)·p_y`` in build coordinates, before the profile's mirror.
+Only the pixel window under the part's bounding box is evaluated; the lattice is evaluated
+separably (:mod:`dlpprep.design.tpms`). One layer is in memory at a time.
+
+Masks are 8-bit: 255 solid, 0 void; with anti-aliasing, grey levels are pixel coverage.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from dlpprep.design.architecture import Design
+from dlpprep.design.objects import ImplicitObject
+from dlpprep.design.tpms import separable_layer
+from dlpprep.placement import Placement
+from dlpprep.profiles import PrinterProfile
+
+
+class Shape(Protocol):
+    """What the slicer needs of an object (implicit primitive or mesh)."""
+
+    volume_mm3: float
+
+    def bounds(self, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounds (lo, hi) of the rotated shape, before translation."""
+        ...
+
+    def layer_sdf(
+        self, placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray
+    ) -> np.ndarray:
+        """Signed distance (mm, < 0 inside) on the grid rows ``ys`` × columns ``xs`` at build
+        height ``z``; any array that broadcasts to (len(ys), len(xs))."""
+        ...
+
+
+@dataclass(frozen=True)
+class ImplicitShape:
+    """An implicit primitive centred on the part origin."""
+
+    obj: ImplicitObject
+
+    @property
+    def volume_mm3(self) -> float:
+        return self.obj.volume_mm3
+
+    def bounds(self, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        e = self.obj.half_extent(rotation)
+        return -e, e
+
+    def layer_sdf(
+        self, placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray
+    ) -> np.ndarray:
+        a, b, c = placement.layer_affine(z)
+        coords = [_affine_grid(a[k], b[k], c[k], xs, ys) for k in range(3)]
+        return self.obj.sdf(*coords)
+
+
+def _affine_grid(a: float, b: float, c: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """``a·x + b·y + c`` shaped (1, W), (H, 1) or (H, W): only what varies is stored."""
+    if a == 0.0 and b == 0.0:
+        return np.full((1, 1), c)
+    if b == 0.0:
+        return (a * xs + c)[None, :]
+    if a == 0.0:
+        return (b * ys + c)[:, None]
+    return (a * xs)[None, :] + (b * ys + c)[:, None]
+
+
+@dataclass
+class SliceSetup:
+    """Everything needed to render any layer; small and picklable (sent to worker processes)."""
+
+    printer: PrinterProfile
+    shape: Shape
+    placement: Placement
+    layer_mm: float
+    design: Design | None = None
+    frame: str = "part"
+    origin_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    antialias: str = "none"
+    supersample: int = 4
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def layer_count(self) -> int:
+        return max(1, math.ceil(self.placement.height_mm / self.layer_mm - 1e-9))
+
+    def layer_z(self, k: int) -> float:
+        return (k + 0.5) * self.layer_mm
+
+
+class Slicer:
+    """Renders layer masks for a :class:`SliceSetup`."""
+
+    def __init__(self, setup: SliceSetup):
+        self.setup = setup
+        pr = setup.printer
+        self.width, self.height = pr.resolution
+        self.px, self.py = pr.pixel_pitch_mm
+        lo, hi = setup.placement.lo, setup.placement.hi
+        margin = 1
+        self.c0 = max(0, math.floor(lo[0] / self.px) - margin)
+        self.c1 = min(self.width, math.ceil(hi[0] / self.px) + margin)
+        self.r0 = max(0, math.floor(lo[1] / self.py) - margin)
+        self.r1 = min(self.height, math.ceil(hi[1] / self.py) + margin)
+        self.xs = (np.arange(self.c0, self.c1) + 0.5) * self.px
+        self.ys = (np.arange(self.r0, self.r1) + 0.5) * self.py
+
+    @property
+    def window(self) -> tuple[int, int, int, int]:
+        """(row0, row1, col0, col1) of the evaluated pixel window, before mirroring."""
+        return self.r0, self.r1, self.c0, self.c1
+
+    # -------------------------------------------------------------------- fields on the window
+
+    def lattice_value(self, z: float, xs: np.ndarray, ys: np.ndarray, derivatives: bool = False):
+        """``g − C`` of the design on the grid (and its x/y derivatives, per mm)."""
+        s = self.setup
+        d = s.design
+        assert d is not None
+        if s.frame == "machine":
+            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+            c = np.array([0.0, 0.0, z])
+        else:
+            a, b, c = s.placement.layer_affine(z)
+        c = c + np.asarray(s.origin_mm, dtype=float)
+        sep = separable_layer(
+            d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=derivatives
+        )
+        g = sep.value()
+        g -= np.float32(d.level_constant)
+        if derivatives:
+            gx, gy = sep.grad_xy()
+            return g, gx, gy
+        return g
+
+    def solid_binary(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """Boolean solid mask on the grid: inside the object and inside the lattice."""
+        inside = self.setup.shape.layer_sdf(self.setup.placement, z, xs, ys) < 0
+        inside = np.broadcast_to(inside, (len(ys), len(xs)))
+        if self.setup.design is None:
+            return inside
+        return (self.lattice_value(z, xs, ys) < 0) & inside
+
+    def _coverage_gradient(self, z: float) -> np.ndarray:
+        """Coverage in [0, 1] per pixel from the fields and their gradients (one sample each)."""
+        xs, ys, px = self.xs, self.ys, self.px
+        sdf = np.broadcast_to(
+            self.setup.shape.layer_sdf(self.setup.placement, z, xs, ys), (len(ys), len(xs))
+        ).astype(np.float32)
+        gy_o, gx_o = np.gradient(sdf, self.py, px) if min(sdf.shape) > 1 else (None, None)
+        if gx_o is None:
+            cov = (sdf < 0).astype(np.float32)
+        else:
+            cov = edge_coverage(sdf, gx_o, gy_o, px, self.py)
+        if self.setup.design is None:
+            return cov
+        g, gx, gy = self.lattice_value(z, xs, ys, derivatives=True)
+        return np.minimum(cov, edge_coverage(g, gx, gy, px, self.py))
+
+    def _coverage_supersample(self, z: float) -> np.ndarray:
+        """Reference coverage: k×k samples per pixel, averaged (rows in strips to bound memory)."""
+        k = self.setup.supersample
+        offs = (np.arange(k) + 0.5) / k - 0.5
+        sub_x = (self.xs[:, None] + offs[None, :] * self.px).ravel()
+        out = np.empty((len(self.ys), len(self.xs)), dtype=np.float32)
+        strip = max(1, 2_000_000 // max(1, len(sub_x) * k))
+        for r in range(0, len(self.ys), strip):
+            ys = self.ys[r : r + strip]
+            sub_y = (ys[:, None] + offs[None, :] * self.py).ravel()
+            solid = self.solid_binary(z, sub_x, sub_y).astype(np.float32)
+            out[r : r + len(ys)] = solid.reshape(len(ys), k, len(self.xs), k).mean(axis=(1, 3))
+        return out
+
+    # -------------------------------------------------------------------- layers
+
+    def window_mask(self, k: int) -> np.ndarray:
+        """uint8 mask of layer k on the evaluated window (not mirrored)."""
+        z = self.setup.layer_z(k)
+        mode = self.setup.antialias
+        if mode == "none":
+            return self.solid_binary(z, self.xs, self.ys).astype(np.uint8) * np.uint8(255)
+        cov = self._coverage_gradient(z) if mode == "gradient" else self._coverage_supersample(z)
+        return np.rint(cov * 255.0).astype(np.uint8)
+
+    def layer(self, k: int) -> np.ndarray:
+        """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""
+        img = np.zeros((self.height, self.width), dtype=np.uint8)
+        img[self.r0 : self.r1, self.c0 : self.c1] = self.window_mask(k)
+        pj = self.setup.printer.projector
+        if pj.mirror_x:
+            img = img[:, ::-1]
+        if pj.mirror_y:
+            img = img[::-1, :]
+        return img
+
+
+def edge_coverage(
+    f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: float
+) -> np.ndarray:
+    """Area of each pixel on the solid side (f < 0) of the tangent line of f's zero level.
+
+    The line is ``f + fx·dx + fy·dy = 0`` around the pixel centre; the exact area of a
+    px × py rectangle on one side of a line is piecewise quadratic/linear in its offset.
+    """
+    a = np.abs(np.asarray(fx, dtype=np.float32)) * np.float32(px)  # change of f across pixel
+    b = np.abs(np.asarray(fy, dtype=np.float32)) * np.float32(py)
+    hi_ = np.maximum(a, b)
+    lo_ = np.minimum(a, b)
+    span = hi_ + lo_
+    # s: how far the solid half-plane reaches into the pixel, 0..span (f's units)
+    s = -np.asarray(f, dtype=np.float32) + span * np.float32(0.5)
+    eps = np.float32(1e-12)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        two_ab = np.float32(2.0) * hi_ * lo_
+        corner = s * s / np.maximum(two_ab, eps)
+        middle = (s - lo_ * np.float32(0.5)) / np.maximum(hi_, eps)
+        far = np.float32(1.0) - (span - s) ** 2 / np.maximum(two_ab, eps)
+        area = np.where(s < lo_, corner, np.where(s < hi_, middle, far))
+    area = np.where(s <= 0, np.float32(0.0), np.where(s >= span, np.float32(1.0), area))
+    flat = span <= eps  # no gradient: decide by sign
+    area = np.where(flat, (np.asarray(f) < 0).astype(np.float32), area)
+    return np.clip(area, 0.0, 1.0).astype(np.float32)
