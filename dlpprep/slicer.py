@@ -151,19 +151,34 @@ class Slicer:
 
     def _coverage_gradient(self, z: float) -> np.ndarray:
         """Coverage in [0, 1] per pixel from the fields and their gradients (one sample each)."""
-        xs, ys, px = self.xs, self.ys, self.px
-        sdf = np.broadcast_to(
-            self.setup.shape.layer_sdf(self.setup.placement, z, xs, ys), (len(ys), len(xs))
-        ).astype(np.float32)
-        gy_o, gx_o = np.gradient(sdf, self.py, px) if min(sdf.shape) > 1 else (None, None)
-        if gx_o is None:
-            cov = (sdf < 0).astype(np.float32)
-        else:
-            cov = edge_coverage(sdf, gx_o, gy_o, px, self.py)
+        xs, ys, px, py = self.xs, self.ys, self.px, self.py
+        shape, pl, hw = self.setup.shape, self.setup.placement, (len(self.ys), len(self.xs))
+
+        def sdf_at(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            return np.broadcast_to(shape.layer_sdf(pl, z, x, y), hw).astype(np.float32)
+
+        # in-plane gradient by central differences a quarter pixel apart: local enough for
+        # the kinks of exact distance fields at edges and corners
+        dx, dy = 0.25 * px, 0.25 * py
+        sdf = sdf_at(xs, ys)
+        gx_o = (sdf_at(xs + dx, ys) - sdf_at(xs - dx, ys)) / np.float32(2 * dx)
+        gy_o = (sdf_at(xs, ys + dy) - sdf_at(xs, ys - dy)) / np.float32(2 * dy)
+        cov = edge_coverage(sdf, gx_o, gy_o, px, py)
         if self.setup.design is None:
             return cov
         g, gx, gy = self.lattice_value(z, xs, ys, derivatives=True)
-        return np.minimum(cov, edge_coverage(g, gx, gy, px, self.py))
+        cov_g = edge_coverage(g, gx, gy, px, py)
+        both = (cov > 0) & (cov < 1) & (cov_g > 0) & (cov_g < 1)
+        out = cov * cov_g
+        if both.any():  # a strut meets the wall inside the pixel: intersect the two tangent
+            # half-planes on an 8×8 sub-grid of the pixel (cheap: only these pixels, linear)
+            off = ((np.arange(8) + 0.5) / 8 - 0.5).astype(np.float32)
+            ox = np.tile(off, 8)[None, :] * np.float32(px)
+            oy = np.repeat(off, 8)[None, :] * np.float32(py)
+            ia = (sdf[both][:, None] + gx_o[both][:, None] * ox + gy_o[both][:, None] * oy) < 0
+            ib = (g[both][:, None] + gx[both][:, None] * ox + gy[both][:, None] * oy) < 0
+            out[both] = (ia & ib).mean(axis=1)
+        return out
 
     def _coverage_supersample(self, z: float) -> np.ndarray:
         """Reference coverage: k×k samples per pixel, averaged (rows in strips to bound memory)."""

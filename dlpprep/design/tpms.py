@@ -124,14 +124,20 @@ def separable_layer(
             ka, kb = m * n * a[axis], m * n * b[axis]
             u = ka * xs  # column part of the argument
             v = kb * ys + m * n * c[axis]  # row part (constant phase folded in)
-            su, cu, sv, cv = np.sin(u), np.cos(u), np.sin(v), np.cos(v)
-            # sin(u+v) = sv·cu + cv·su ; cos(u+v) = cv·cu − sv·su     (row ⊗ col)
-            if fn == "sin":
-                split = [(sv, cu, kb * cv, -ka * su), (cv, su, -kb * sv, ka * cu)]
+            if kb == 0.0:  # a function of x alone (v is a constant phase): one column piece
+                w = u + m * n * c[axis]
+                f, df = (np.sin(w), ka * np.cos(w)) if fn == "sin" else (np.cos(w), -ka * np.sin(w))
+                split = [(ones_r, f, zeros_r, df)]
+            elif ka == 0.0:  # a function of y alone: one row piece
+                f, df = (np.sin(v), kb * np.cos(v)) if fn == "sin" else (np.cos(v), -kb * np.sin(v))
+                split = [(f, ones_c, df, zeros_c)]
             else:
-                split = [(cv, cu, -kb * sv, -ka * su), (-sv, su, -kb * cv, ka * cu)]
-            if ka == 0.0:  # su ≡ 0: the second piece vanishes
-                split = split[:1]
+                su, cu, sv, cv = np.sin(u), np.cos(u), np.sin(v), np.cos(v)
+                # sin(u+v) = sv·cu + cv·su ; cos(u+v) = cv·cu − sv·su     (row ⊗ col)
+                if fn == "sin":
+                    split = [(sv, cu, kb * cv, -ka * su), (cv, su, -kb * sv, ka * cu)]
+                else:
+                    split = [(cv, cu, -kb * sv, -ka * su), (-sv, su, -kb * cv, ka * cu)]
             new = []
             for r0, c0, dr0, dc0 in pieces:
                 for r1, c1, dr1, dc1 in split:

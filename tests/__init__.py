@@ -1,0 +1,1 @@
+"""dlpprep test suite."""

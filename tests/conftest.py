@@ -1,0 +1,44 @@
+"""Shared test helpers: run the CLI as a user types it, write small job files."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLES = REPO / "examples"
+
+
+def run_cli(*args: str, cwd: Path | None = None, check: bool = False) -> subprocess.CompletedProcess:
+    """Run ``dlpprep ARGS`` in a subprocess (the installed console script's module)."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "dlpprep", *map(str, args)],
+        cwd=cwd, capture_output=True, text=True, timeout=600,
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(f"dlpprep {' '.join(map(str, args))} failed:\n{proc.stderr}")
+    return proc
+
+
+def small_printer(px: int = 200, py: int = 200, pitch_um: float = 50.0) -> dict:
+    """printer_overrides that shrink a profile to a small projector for fast tests."""
+    return {
+        "projector": {"resolution_px": [px, py], "pixel_pitch_um": [pitch_um, pitch_um]},
+        "build": {"area_mm": [px * pitch_um / 1000, py * pitch_um / 1000]},
+    }
+
+
+@pytest.fixture
+def write_job(tmp_path: Path):
+    """Write a job mapping to tmp_path/<name>.yaml and return its path."""
+
+    def _write(job: dict, name: str = "job") -> Path:
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(yaml.safe_dump(job, sort_keys=False), encoding="utf-8")
+        return path
+
+    return _write

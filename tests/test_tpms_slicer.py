@@ -1,0 +1,121 @@
+"""Separable layer evaluation, placement, anti-aliasing coverage."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dlpprep.design import design_scaffold
+from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
+from dlpprep.design.tpms import GYROID, separable_layer
+from dlpprep.placement import orientation_matrix, place, rotation_matrix
+from dlpprep.profiles import load_printer
+from dlpprep.slicer import ImplicitShape, SliceSetup, Slicer, edge_coverage
+
+from .conftest import small_printer
+
+angles = st.floats(-180, 180, allow_nan=False)
+
+
+@settings(max_examples=30, deadline=None)
+@given(rx=angles, ry=angles, rz=angles, z=st.floats(0, 5))
+def test_separable_layer_equals_naive_evaluation(rx, ry, rz, z):
+    r = rotation_matrix(rx, ry, rz)
+    pl = place(-np.ones(3), np.ones(3), r, (10, 10), 10)
+    a, b, c = pl.layer_affine(z)
+    xs, ys = np.linspace(0, 4, 37), np.linspace(0, 3, 29)
+    n = 2.3
+    sep = separable_layer(GYROID, n, a, b, c, xs, ys, derivatives=True, dtype=np.float64)
+    x, y = np.meshgrid(xs, ys)
+    p = [a[k] * x + b[k] * y + c[k] for k in range(3)]
+    assert np.allclose(sep.value(), GYROID.evaluate(*p, n), atol=1e-9)
+    grad = GYROID.gradient(*p, n)
+    gx = sum(grad[k] * a[k] for k in range(3))
+    gy = sum(grad[k] * b[k] for k in range(3))
+    sx, sy = sep.grad_xy()
+    assert np.allclose(sx, gx, atol=1e-8) and np.allclose(sy, gy, atol=1e-8)
+
+
+def test_vertical_gyroid_is_rank_three():
+    pl = place(-np.ones(3), np.ones(3), orientation_matrix("vertical"), (10, 10), 10)
+    a, b, c = pl.layer_affine(0.3)
+    sep = separable_layer(GYROID, 2.0, a, b, c, np.arange(5.0), np.arange(4.0))
+    assert sep.u.shape[1] == 3
+
+
+@pytest.mark.parametrize("obj", [Box((3, 4, 5)), Cylinder(3, 5), Sphere(4), Ellipsoid((2, 3, 5))])
+@pytest.mark.parametrize("spec", ["vertical", "45", "90", {"rx": 10, "ry": 20, "rz": 30}])
+def test_half_extent_bounds_the_sampled_object(obj, spec):
+    r = orientation_matrix(spec)
+    e = obj.half_extent(r)
+    g = np.linspace(-4, 4, 81)
+    bx, by, bz = np.meshgrid(g, g, g, indexing="ij")
+    p = np.einsum("ji,j...->i...", r, np.stack([bx, by, bz]))  # p = Rᵀ b
+    inside = obj.sdf(*p) < 0
+    for axis in range(3):
+        coords = (bx, by, bz)[axis][inside]
+        assert coords.max() <= e[axis] + 1e-9 and coords.min() >= -e[axis] - 1e-9
+        assert coords.max() >= e[axis] - 0.15  # tight to the grid step
+
+
+def test_box_sdf_is_exact_distance():
+    b = Box((2, 2, 2))
+    assert b.sdf(np.array(3.0), np.array(0.0), np.array(0.0)) == pytest.approx(2.0)
+    assert b.sdf(np.array(2.0), np.array(2.0), np.array(0.0)) == pytest.approx(math.sqrt(2))
+    assert b.sdf(np.array(0.5), np.array(0.0), np.array(0.0)) == pytest.approx(-0.5)
+
+
+def _setup(spec="vertical", antialias="none", size=(6, 6, 4), pitch=50.0, px=160):
+    pr = load_printer("generic-dlp-1080p", small_printer(px, px, pitch))
+    shape = ImplicitShape(Box(size))
+    r = orientation_matrix(spec)
+    lo, hi = shape.bounds(r)
+    pl = place(lo, hi, r, pr.build.area_mm, pr.build.max_height_mm)
+    d = design_scaffold("gyroid", 1400, 400)
+    return SliceSetup(pr, shape, pl, 0.05, d, antialias=antialias, supersample=8)
+
+
+def test_layer_count_and_45_degrees_is_sqrt2_taller():
+    assert _setup().layer_count == 80
+    s45 = _setup("45", size=(4, 4, 4))
+    assert s45.layer_count == math.ceil(4 * math.sqrt(2) / 0.05)
+
+
+def test_mirror_flips_columns():
+    s = _setup(size=(2, 6, 2))
+    s.placement = place(*s.shape.bounds(np.eye(3)), np.eye(3), (8, 8), 10, position_mm=(2, 4))
+    plain = Slicer(s).layer(10)
+    s.printer = s.printer.model_copy(
+        update={"projector": s.printer.projector.model_copy(update={"mirror_x": True})}
+    )
+    assert np.array_equal(Slicer(s).layer(10), plain[:, ::-1])
+
+
+def test_gradient_antialiasing_matches_supersampling_on_edge_pixels():
+    """Grey levels within 1/16 of 8×8 supersampled coverage on ≥ 99 % of edge pixels."""
+    ok = total = 0
+    for spec in ("vertical", "45"):
+        aa = Slicer(_setup(spec, "gradient", size=(6, 6, 3)))
+        ref = Slicer(_setup(spec, "supersample", size=(6, 6, 3)))
+        for k in (7, 23, 41):
+            a = aa.window_mask(k).astype(float) / 255
+            b = ref.window_mask(k).astype(float) / 255
+            edge = (b > 0) & (b < 1)
+            total += edge.sum()
+            ok += (np.abs(a - b)[edge] <= 1 / 16).sum()
+    assert total > 500
+    assert ok / total >= 0.99, ok / total
+
+
+def test_edge_coverage_straight_edge_is_exact():
+    # f = x - 0.3 px over pixels centred at 0, 1, 2 (unit pitch): solid where x < 0.3
+    f = np.array([[-0.3, 0.7, 1.7]])
+    cov = edge_coverage(f, np.ones_like(f), np.zeros_like(f), 1.0, 1.0)
+    assert np.allclose(cov, [[0.8, 0.0, 0.0]])
+    # diagonal edge through a pixel centre covers half of it
+    cov = edge_coverage(np.array([[0.0]]), np.array([[1.0]]), np.array([[1.0]]), 1.0, 1.0)
+    assert cov[0, 0] == pytest.approx(0.5)
