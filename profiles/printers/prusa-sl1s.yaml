@@ -1,6 +1,8 @@
 # Original Prusa SL1S SPEED. The display is 2560 x 1620 px (128 x 81 mm) mounted in portrait:
 # PrusaSlicer writes each layer PNG 1620 px wide x 2560 px tall, which is what resolution_px
-# gives here (the image as sent). Build-area x is the PNG's width.
+# gives here (the image as sent). Build-area x is the PNG's width. Checked against PrusaSlicer
+# 2.5 (tests/test_sl1.py): a bed point (X, Y) is PNG column Y/p, row (128 - X)/p, a rotation of
+# dlpprep's frame, so no mirror here (display_mirror_x 1 is already in PrusaSlicer's PNG).
 vendor: Prusa Research
 model: Original Prusa SL1S SPEED
 technology: msla
@@ -25,10 +27,10 @@ light:
   nominal: true
 exposure:
   layer_s: 2
-  burn_in_layers: 10
+  burn_in_layers: 3
   burn_in_s: 25
   fade_layers: 10
-  source: PrusaSlicer 2.5 PrusaResearch.ini (exposure limits 1-120 s, initial 1-300 s); values nominal
+  source: PrusaSlicer 2.5 PrusaResearch.ini (Prusa Orange Tough @0.05 SL1S exposure 2 s, initial 25 s; faded_layers 10); the SL1 firmware exposes the first 3 layers with expTimeFirst, then fades over numFade layers (PrusaSlicer's SLA print-time estimate)
 motion:
   lift_mm: 5
   lift_speed_mm_min: 300

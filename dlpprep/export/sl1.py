@@ -1,0 +1,174 @@
+"""Prusa SL1/SL1S archive (``.sl1``), as PrusaSlicer 2.5 writes it (DESIGN.md §5).
+
+A zip with ``config.ini`` (``key = value`` lines, no section header, keys sorted as PrusaSlicer
+sorts them), ``prusaslicer.ini`` (the printer description), one 8-bit grey PNG per layer named
+``<jobDir>00000.png`` (0-based, five digits) and ``thumbnail/thumbnail400x400.png``,
+``thumbnail/thumbnail800x480.png``.
+
+Orientation and mirroring (checked against PrusaSlicer 2.5, ``tests/test_sl1.py``): the layer
+PNG is the image as sent, ``resolution_px`` of the profile (1620 × 2560 for the SL1S). For a
+portrait display PrusaSlicer's ``display_pixels_x`` is the PNG's height. A PrusaSlicer bed point
+(X, Y) lands at PNG column ``Y/p`` and row ``(display_width − X)/p`` with the SL1S's
+``display_mirror_x = 1``, a proper rotation of dlpprep's build frame (x = column, y = row), so the
+SL1S profile needs no mirror in dlpprep. Flipping PNG columns toggles ``display_mirror_x``,
+flipping rows toggles ``display_mirror_y``; in landscape rows run against PrusaSlicer's Y, so
+the unmirrored image there is ``display_mirror_y = 1``.
+
+Exposure: the SL1 firmware exposes the first :data:`FIRST_SLOW_LAYERS` layers with
+``expTimeFirst`` and then fades linearly over ``numFade`` layers to ``expTime`` (PrusaSlicer's
+print-time estimate does the same); a plan with another burn-in count cannot be expressed.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import time
+
+import numpy as np
+
+from dlpprep import __version__
+from dlpprep.export.common import (
+    ArchiveTotals,
+    ArchiveWriter,
+    creation_time_utc,
+    dlpprep_json,
+    fmt_num,
+)
+from dlpprep.export.png import encode_rgb
+from dlpprep.profiles import PrinterProfile
+
+FIRST_SLOW_LAYERS = 3  # SL1 firmware: layers exposed with expTimeFirst before the fade
+THUMBNAILS = ((400, 400), (800, 480))
+
+CONFIG_KEYS = (
+    "action", "expTime", "expTimeFirst", "expUserProfile", "fileCreationTimestamp", "hollow",
+    "jobDir", "layerHeight", "materialName", "numFade", "numFast", "numSlow", "printProfile",
+    "printTime", "printerModel", "printerProfile", "printerVariant", "prusaSlicerVersion",
+    "usedMaterial",
+)
+
+
+def job_dir(name: str) -> str:
+    """``jobDir`` (the layer file prefix): the job name in characters any firmware accepts."""
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "job"
+    return s[:64]
+
+
+def layer_name(prefix: str, index: int) -> str:
+    return f"{prefix}{index:05d}.png"
+
+
+def format_timestamp(t: time.struct_time) -> str:
+    """``YYYY-MM-DD at HH:MM:SS UTC`` as in PrusaSlicer's config.ini."""
+    return time.strftime("%Y-%m-%d at %H:%M:%S UTC", t)
+
+
+def display_settings(printer: PrinterProfile) -> dict[str, str]:
+    """PrusaSlicer's display_* keys for the profile's projector (see the module docstring)."""
+    pj = printer.projector
+    (rx, ry), (px, py) = pj.resolution_px, printer.pixel_pitch_mm
+    if pj.orientation == "portrait":  # PNG width = display_pixels_y
+        pixels, size = (ry, rx), (ry * py, rx * px)
+        mirror = (not pj.mirror_x, pj.mirror_y)
+    else:
+        pixels, size = (rx, ry), (rx * px, ry * py)
+        mirror = (pj.mirror_x, not pj.mirror_y)
+    return {
+        "display_height": fmt_num(size[1], 4),
+        "display_mirror_x": str(int(mirror[0])),
+        "display_mirror_y": str(int(mirror[1])),
+        "display_orientation": pj.orientation,
+        "display_pixels_x": str(pixels[0]),
+        "display_pixels_y": str(pixels[1]),
+        "display_width": fmt_num(size[0], 4),
+    }
+
+
+def ini_text(values: dict[str, str]) -> str:
+    """``key = value`` lines, sorted by key (byte order, as PrusaSlicer writes them)."""
+    return "".join(f"{k} = {values[k]}\n" for k in sorted(values))
+
+
+def thumbnail(preview_png: bytes, size: tuple[int, int]) -> bytes:
+    """The build preview scaled into a ``size`` canvas (aspect kept, dark border)."""
+    from PIL import Image
+
+    w, h = size
+    canvas = np.full((h, w, 3), (24, 24, 28), dtype=np.uint8)
+    with Image.open(io.BytesIO(preview_png)) as im:
+        im = im.convert("RGB")
+        scale = min(w / im.width, h / im.height)
+        tw, th = max(1, round(im.width * scale)), max(1, round(im.height * scale))
+        small = np.asarray(im.resize((tw, th), Image.Resampling.NEAREST))
+    y0, x0 = (h - th) // 2, (w - tw) // 2
+    canvas[y0 : y0 + th, x0 : x0 + tw] = small
+    return encode_rgb(canvas)
+
+
+class Sl1Writer(ArchiveWriter):
+    format = "sl1"
+    suffix = ".sl1"
+
+    def __init__(self, path, meta):  # noqa: D107 - prefix from the job name
+        super().__init__(path, meta)
+        self.prefix = job_dir(meta.name)
+
+    def add_layer(self, index: int, png: bytes) -> None:
+        self.zip.add(layer_name(self.prefix, index), png, compress=False)
+
+    def _finish(self, totals: ArchiveTotals) -> None:
+        self.zip.add("config.ini", ini_text(self.config(totals)).encode("utf-8"), compress=True)
+        self.zip.add("prusaslicer.ini", ini_text(self.printer_ini()).encode("utf-8"),
+                     compress=True)
+        for size in THUMBNAILS:
+            self.zip.add(f"thumbnail/thumbnail{size[0]}x{size[1]}.png",
+                         thumbnail(totals.preview_png, size))
+        self.zip.add("dlpprep.json", dlpprep_json(self.meta, totals, self.format), compress=True)
+
+    def config(self, totals: ArchiveTotals) -> dict[str, str]:
+        m, pr, plan = self.meta, self.meta.printer, self.meta.plan
+        values = {
+            "action": "print",
+            "expTime": fmt_num(plan.layer_s, 3),
+            "expTimeFirst": fmt_num(plan.burn_in_s, 3),
+            "expUserProfile": "0",
+            "fileCreationTimestamp": format_timestamp(creation_time_utc()),
+            "hollow": "0",
+            "jobDir": self.prefix,
+            "layerHeight": fmt_num(m.layer_mm, 4),
+            "materialName": m.resin_name or "",
+            "numFade": str(plan.fade_layers),
+            "numFast": str(m.layer_count),
+            "numSlow": "0",
+            "printProfile": m.name,
+            "printTime": f"{totals.print_time_s:.6f}",
+            "printerModel": pr.machine_type or pr.model,
+            "printerProfile": pr.model,
+            "printerVariant": "default",
+            "prusaSlicerVersion": f"dlpprep-{__version__}",
+            "usedMaterial": f"{totals.volume_mm3 / 1000.0:.6f}",
+        }
+        return {k: values[k] for k in CONFIG_KEYS}
+
+    def printer_ini(self) -> dict[str, str]:
+        m, pr, plan = self.meta, self.meta.printer, self.meta.plan
+        d = display_settings(pr)
+        w, h = float(d["display_width"]), float(d["display_height"])
+        values = {
+            **d,
+            "bed_shape": f"0x0,{fmt_num(w, 4)}x0,{fmt_num(w, 4)}x{fmt_num(h, 4)},0x{fmt_num(h, 4)}",
+            "exposure_time": fmt_num(plan.layer_s, 3),
+            "initial_exposure_time": fmt_num(plan.burn_in_s, 3),
+            "faded_layers": str(plan.fade_layers),
+            "layer_height": fmt_num(m.layer_mm, 4),
+            "initial_layer_height": fmt_num(m.layer_mm, 4),
+            "max_print_height": fmt_num(pr.build.max_height_mm, 3),
+            "printer_model": pr.machine_type or pr.model,
+            "printer_settings_id": pr.id,
+            "printer_technology": "SLA",
+            "printer_variant": "default",
+            "sla_material_settings_id": m.resin_name or "",
+            "sla_print_settings_id": m.name,
+        }
+        return values
