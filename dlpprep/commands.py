@@ -160,27 +160,31 @@ def profiles_list() -> None:
     """List the printer and resin profiles that can be named in a job."""
     from dlpprep.profiles import available, load_printer, load_resin
 
-    t = Table(title="printers")
-    for col in ("id", "model", "resolution", "pixel", "build area × height"):
-        t.add_column(col)
+    rows = [("PRINTER", "RESOLUTION", "PIXEL", "BUILD (x × y × z)", "MODEL")]
     for pid in available("printers"):
         try:
             p = load_printer(pid)
         except DlpprepError as e:
-            t.add_row(pid, f"[red]invalid: {e}[/]", "", "", "")
+            rows.append((pid, "invalid", "", "", str(e)))
             continue
         (rx, ry), (ux, uy) = p.resolution, p.projector.pixel_pitch_um
         (ax, ay), hz = p.build.area_mm, p.build.max_height_mm
-        t.add_row(pid, f"{p.vendor} {p.model}", f"{rx} × {ry}", f"{ux:g} × {uy:g} µm",
-                  f"{ax:g} × {ay:g} × {hz:g} mm")
-    out_console.print(t)
-    t = Table(title="resins")
-    for col in ("id", "name", "Dp µm", "Ec mJ/cm²"):
-        t.add_column(col)
+        rows.append((pid, f"{rx}×{ry}", f"{ux:g}×{uy:g} µm", f"{ax:g}×{ay:g}×{hz:g} mm",
+                     f"{p.vendor} {p.model}"))
+    _print_rows(rows)
+    click.echo()
+    rows = [("RESIN", "DP", "EC", "NAME")]
     for rid in available("resins"):
         r = load_resin(rid)
-        t.add_row(rid, r.name, f"{r.penetration_depth_um:g}", f"{r.critical_energy_mj_cm2:g}")
-    out_console.print(t)
+        rows.append((rid, f"{r.penetration_depth_um:g} µm", f"{r.critical_energy_mj_cm2:g} mJ/cm²",
+                     r.name))
+    _print_rows(rows)
+
+
+def _print_rows(rows: list[tuple[str, ...]]) -> None:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    for r in rows:
+        click.echo("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[-1])
 
 
 @profiles.command("show")

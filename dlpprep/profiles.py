@@ -159,9 +159,17 @@ def profile_dirs(kind: Kind) -> list[Path]:
     if env:
         dirs += [Path(p) / kind for p in env.split(os.pathsep) if p]
     dirs.append(Path.home() / ".config" / "dlpprep" / "profiles" / kind)
-    bundled = resources.files("dlpprep.bundled_profiles") / kind
-    dirs.append(Path(str(bundled)))
+    dirs.append(bundled_dir() / kind)
     return dirs
+
+
+def bundled_dir() -> Path:
+    """The profiles shipped with dlpprep: the installed package data, or, when running from a
+    source checkout (the package imported from the repo), the repo's ``profiles/`` folder."""
+    try:
+        return Path(str(resources.files("dlpprep.bundled_profiles")))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / "profiles"
 
 
 def available(kind: Kind) -> dict[str, Path]:

@@ -13,7 +13,9 @@ REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = REPO / "examples"
 
 
-def run_cli(*args: str, cwd: Path | None = None, check: bool = False) -> subprocess.CompletedProcess:
+def run_cli(
+    *args: str, cwd: Path | None = None, check: bool = False
+) -> subprocess.CompletedProcess:
     """Run ``dlpprep ARGS`` in a subprocess (the installed console script's module)."""
     proc = subprocess.run(
         [sys.executable, "-m", "dlpprep", *map(str, args)],
