@@ -1,0 +1,451 @@
+"""Build plate: several placed parts, their supports and a base pad, rendered as one layer.
+
+Each placed copy keeps its own single-part :class:`~dlpprep.slicer.SliceSetup` (shape, design,
+orientation, placement raised onto the pad and supports) and so its own :class:`Slicer`; a plate
+layer is the union (max) of the part layers, the supports' pillars and the pad, on the full frame.
+:class:`PlateSetup` / :class:`PlateSlicer` have the surface ``build.render_layers`` uses
+(``layer_count``, ``layer_z``, ``antialias``, ``placement``; ``window``, ``layer(k)``).
+
+``boundary: prune`` needs the layer below (what was kept there), so it is sequential per part:
+:meth:`PlateSetup.prepare` runs it once in the parent, on each part's pixel window only, before
+the parallel render, and stores the few removed pixels per layer; workers then render any layer
+independently and clear those pixels. The same pass finds and classifies the islands and
+measures part, support and pad volume for the build summary.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dlpprep.design import design_scaffold
+from dlpprep.design.architecture import Design
+from dlpprep.errors import PlacementError
+from dlpprep.exposure import ExposurePlan
+from dlpprep.islands import Island, classify_layer, prune_layer, summary_lines
+from dlpprep.packing import Footprint, pack
+from dlpprep.placement import Placement, orientation_matrix, place
+from dlpprep.profiles import PrinterProfile
+from dlpprep.slicer import Slicer, SliceSetup
+from dlpprep.supports import SupportParams, Supports, plan_supports
+
+Rect = tuple[int, int, int, int]  # (row0, row1, col0, col1), before mirroring
+
+
+def boundary_mode(b: Any) -> tuple[str, float]:
+    """(mode, skin_mm) from ``keep | prune | skin`` or ``{mode, skin_mm}``."""
+    if b is None:
+        return "keep", 0.15
+    if isinstance(b, str):
+        return b, 0.15
+    return b.mode, b.skin_mm
+
+
+def uses_plate(spec: Any) -> bool:
+    """True when the job needs the plate (several parts, a pad, supports or boundary handling);
+    plain single-object jobs keep the single-part path unchanged."""
+    return (
+        spec.parts is not None
+        or spec.base is not None
+        or (spec.supports is not None and spec.supports.enabled)
+        or boundary_mode(spec.boundary)[0] != "keep"
+    )
+
+
+@dataclass
+class PlacedPart:
+    name: str
+    setup: SliceSetup
+    mode: str
+    skin_mm: float
+    supports: Supports | None
+    window: Rect
+
+
+@dataclass
+class PlateSetup:
+    """Everything needed to render any plate layer; picklable (sent to worker processes)."""
+
+    printer: PrinterProfile
+    layer_mm: float
+    parts: list[PlacedPart]
+    pad_layers: int = 0
+    pad_rects: list[Rect] = field(default_factory=list)
+    antialias: str = "none"
+    skin_angle_deg: float = 30.0
+    removed: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
+    islands: list[Island] = field(default_factory=list)
+    stats: dict[str, Any] = field(default_factory=dict)
+    prepared: bool = False
+
+    @property
+    def skin_mm(self) -> float:
+        """The largest scaffold skin of the parts (build.render_layers chunks layers by it)."""
+        return max(getattr(p.setup, "skin_mm", 0.0) for p in self.parts)
+
+    @property
+    def height_mm(self) -> float:
+        return max(p.setup.placement.hi[2] for p in self.parts)
+
+    @property
+    def layer_count(self) -> int:
+        return max(1, math.ceil(self.height_mm / self.layer_mm - 1e-9))
+
+    def layer_z(self, k: int) -> float:
+        return (k + 0.5) * self.layer_mm
+
+    @property
+    def placement(self) -> Placement:
+        """The plate's bounding box as an identity placement (for summaries)."""
+        lo = np.min([p.setup.placement.lo for p in self.parts], axis=0)
+        hi = np.max([p.setup.placement.hi for p in self.parts], axis=0)
+        lo[2] = 0.0
+        return Placement(np.eye(3), np.zeros(3), lo, hi)
+
+    def slicer(self) -> PlateSlicer:
+        return PlateSlicer(self)
+
+    def burn_in_plan(self, plan: ExposurePlan) -> tuple[ExposurePlan, list[str]]:
+        """Pad layers are exposed as burn-in layers."""
+        if self.pad_layers > plan.burn_in_layers:
+            note = (f"burn-in raised from {plan.burn_in_layers} to {self.pad_layers} layers to "
+                    f"cover the base pad")
+            return replace(plan, burn_in_layers=self.pad_layers), [note]
+        return plan, []
+
+    # ------------------------------------------------------------------ the sequential pass
+
+    def prepare(self) -> None:
+        """Prune (where asked), find islands and measure volumes, one part window at a time."""
+        if self.prepared:
+            return
+        sl = PlateSlicer(self, apply_removed=False)
+        px, py = self.printer.pixel_pitch_mm
+        voxel = px * py * self.layer_mm
+        n = self.layer_count
+        band = 2.0 * max(px, py, self.layer_mm)
+        parts_stats = []
+        for i, p in enumerate(self.parts):
+            kept_prev = prev = env_prev = None
+            removed = part_px = sup_px = 0
+            z_lo, z_hi = p.setup.placement.lo[2], p.setup.placement.hi[2]
+            sup_top = p.supports.z_max if p.supports is not None else 0.0
+            for k in range(n):
+                z = self.layer_z(k)
+                if k < self.pad_layers or (z > z_hi + self.layer_mm and z > sup_top):
+                    solid = sl.part_mask(i, k) >= 128
+                    prev, env_prev, kept_prev = solid, None, solid
+                    continue
+                lay = sl.part_layers(i, k, envelope=True)
+                solid = lay["solid"] >= 128
+                if p.mode == "prune":
+                    kept = prune_layer(solid, kept_prev if k > 0 else None)
+                    gone = solid & ~kept
+                    if gone.any():
+                        self.removed[(i, k)] = np.flatnonzero(gone).astype(np.int32)
+                        removed += int(np.count_nonzero(gone))
+                    solid = kept_prev = kept
+                env, sdf = lay.get("envelope"), lay.get("sdf")
+                near = None if sdf is None else (np.abs(sdf) <= band)
+                if env is not None and not (z_lo - self.layer_mm <= z <= z_hi + self.layer_mm):
+                    env = None
+                self.islands += classify_layer(k, solid, prev, env, env_prev, near, p.name)
+                sup = lay["support"]
+                sup_px += int(np.count_nonzero(solid & sup))
+                part_px += int(np.count_nonzero(solid & ~sup))
+                prev, env_prev = solid, env
+            parts_stats.append({
+                "name": p.name,
+                "part_mm3": part_px * voxel,
+                "supports_mm3": sup_px * voxel,
+                "pruned_mm3": removed * voxel,
+                "supports": 0 if p.supports is None else len(p.supports),
+                "boundary": p.mode,
+            })
+        pad_px = sum((r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in self.pad_rects)
+        self.stats = {
+            "parts": parts_stats,
+            "pad_mm3": pad_px * self.pad_layers * voxel,
+            "part_mm3": sum(s["part_mm3"] for s in parts_stats),
+            "supports_mm3": sum(s["supports_mm3"] for s in parts_stats),
+            "pruned_mm3": sum(s["pruned_mm3"] for s in parts_stats),
+        }
+        self.prepared = True
+
+    def summary_lines(self) -> list[str]:
+        """Build-summary lines: parts, volumes, pruning and classified islands."""
+        self.prepare()
+        s = self.stats
+        n_sup = sum(p["supports"] for p in s["parts"])
+        lines = [
+            f"plate: {len(self.parts)} part(s); resin: parts {s['part_mm3']:.1f} mm³, supports "
+            f"{s['supports_mm3']:.1f} mm³ ({n_sup} pillars), pad {s['pad_mm3']:.1f} mm³ "
+            f"({self.pad_layers} burn-in layers)"
+        ]
+        if any(p["boundary"] == "prune" for p in s["parts"]):
+            base = s["part_mm3"] + s["pruned_mm3"]
+            pct = 100.0 * s["pruned_mm3"] / base if base else 0.0
+            lines.append(f"boundary prune removed {s['pruned_mm3']:.2f} mm³ ({pct:.2f} % of the "
+                         "parts) of strut stubs that would start in mid-air")
+        lines += summary_lines(self.islands, layer_offset=0)
+        return lines
+
+    def info(self) -> dict[str, Any]:
+        """The plate's record for dlpprep.json."""
+        self.prepare()
+        return {
+            "parts": [
+                {"name": p.name, "placement": p.setup.placement.to_dict(), "boundary": p.mode,
+                 "design": p.setup.design.to_dict() if p.setup.design else None,
+                 "supports": p.supports.to_dict() if p.supports is not None else None,
+                 "pixel_window": list(p.window)}
+                for p in self.parts
+            ],
+            "pad": {"layers": self.pad_layers, "rects_px": [list(r) for r in self.pad_rects]},
+            "volumes_mm3": {k: round(v, 4) for k, v in self.stats.items() if k != "parts"},
+            "islands": [i.__dict__ for i in self.islands],
+        }
+
+
+class PlateSlicer:
+    """Renders plate layers: union of part layers, supports and pad, on the full frame."""
+
+    def __init__(self, setup: PlateSetup, apply_removed: bool = True):
+        self.setup = setup
+        self.apply_removed = apply_removed
+        pr = setup.printer
+        self.width, self.height = pr.resolution
+        self.px, self.py = pr.pixel_pitch_mm
+        self.slicers = [Slicer(p.setup) for p in setup.parts]
+        rects = [p.window for p in setup.parts] + list(setup.pad_rects)
+        self.r0 = min(r[0] for r in rects)
+        self.r1 = max(r[1] for r in rects)
+        self.c0 = min(r[2] for r in rects)
+        self.c1 = max(r[3] for r in rects)
+
+    @property
+    def window(self) -> tuple[int, int, int, int]:
+        return self.r0, self.r1, self.c0, self.c1
+
+    def part_layers(self, i: int, k: int, envelope: bool = False) -> dict[str, np.ndarray]:
+        """Part i's window on layer k: ``solid`` uint8 (part ∪ skin ∪ supports ∪ pad),
+        ``support`` bool; with ``envelope``, the object's inside test and its distance."""
+        s, p, sl = self.setup, self.setup.parts[i], self.slicers[i]
+        r0, r1, c0, c1 = p.window
+        xs = (np.arange(c0, c1) + 0.5) * self.px
+        ys = (np.arange(r0, r1) + 0.5) * self.py
+        out = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
+        sup = np.zeros(out.shape, dtype=bool)
+        res: dict[str, np.ndarray] = {"solid": out, "support": sup}
+        if k < s.pad_layers:
+            for a0, a1, b0, b1 in s.pad_rects:
+                out[max(a0, r0) - r0 : max(0, min(a1, r1) - r0),
+                    max(b0, c0) - c0 : max(0, min(b1, c1) - c0)] = 255
+            return res
+        z = s.layer_z(k)
+        pl = p.setup.placement
+        in_part = pl.lo[2] - s.layer_mm <= z <= pl.hi[2] + s.layer_mm
+        sdf = None
+        need_sdf = envelope or p.mode == "skin" or (
+            p.supports is not None and z <= p.supports.z_max
+        )
+        if need_sdf:
+            sdf = np.broadcast_to(p.setup.shape.layer_sdf(pl, z, xs, ys), out.shape)
+        if in_part:
+            wm = sl.window_mask(k)
+            a, b = sl.r0 - r0, sl.c0 - c0
+            view = out[a : a + wm.shape[0], b : b + wm.shape[1]]
+            np.maximum(view, wm, out=view)
+            if p.mode == "skin":
+                out[self._skin(p, z, xs, ys, sdf)] = 255
+        if p.supports is not None and z <= p.supports.z_max:
+            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & (sdf >= 0)
+            out[pillars] = 255
+            sup |= pillars
+        if self.apply_removed:
+            gone = s.removed.get((i, k))
+            if gone is not None:
+                out.flat[gone] = 0
+        if envelope and sdf is not None:
+            res["envelope"] = sdf < 0
+            res["sdf"] = sdf
+        return res
+
+    def _skin(self, p: PlacedPart, z: float, xs, ys, sdf: np.ndarray) -> np.ndarray:
+        """Solid band of ``skin_mm`` inside the object's downward-facing walls only: walls whose
+        outward normal points down more than ``skin_angle_deg`` from vertical (numerical normal
+        of the layer distance: central difference in z, np.gradient in x/y)."""
+        band = (sdf < 0) & (sdf > -p.skin_mm)
+        if not band.any():
+            return band
+        pl, sh = p.setup.placement, p.setup.shape
+        dz = 0.5 * min(self.px, self.setup.layer_mm)
+        up = np.broadcast_to(sh.layer_sdf(pl, z + dz, xs, ys), sdf.shape)
+        dn = np.broadcast_to(sh.layer_sdf(pl, z - dz, xs, ys), sdf.shape)
+        gz = (up - dn) / (2 * dz)
+        if min(sdf.shape) > 1:
+            gy, gx = np.gradient(np.asarray(sdf, dtype=np.float64), self.py, self.px)
+        else:
+            gx = gy = np.zeros(sdf.shape)
+        norm = np.sqrt(gx * gx + gy * gy + gz * gz)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nz = np.where(norm > 0, gz / norm, 0.0)
+        # the outward normal is +∇sdf: downward-facing where it has a negative z component
+        return band & (nz < -math.sin(math.radians(self.setup.skin_angle_deg)))
+
+    def part_mask(self, i: int, k: int) -> np.ndarray:
+        return self.part_layers(i, k)["solid"]
+
+    def window_mask(self, k: int) -> np.ndarray:
+        """uint8 layer on the plate window (not mirrored)."""
+        out = np.zeros((self.r1 - self.r0, self.c1 - self.c0), dtype=np.uint8)
+        if k < self.setup.pad_layers:
+            for a0, a1, b0, b1 in self.setup.pad_rects:
+                out[a0 - self.r0 : a1 - self.r0, b0 - self.c0 : b1 - self.c0] = 255
+        for i, p in enumerate(self.setup.parts):
+            r0, r1, c0, c1 = p.window
+            view = out[r0 - self.r0 : r1 - self.r0, c0 - self.c0 : c1 - self.c0]
+            np.maximum(view, self.part_mask(i, k), out=view)
+        return out
+
+    def layer(self, k: int) -> np.ndarray:
+        """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""
+        img = np.zeros((self.height, self.width), dtype=np.uint8)
+        img[self.r0 : self.r1, self.c0 : self.c1] = self.window_mask(k)
+        pj = self.setup.printer.projector
+        if pj.mirror_x:
+            img = img[:, ::-1]
+        if pj.mirror_y:
+            img = img[::-1, :]
+        return img
+
+
+# ---------------------------------------------------------------------- from the job file
+
+def _px_rect(x0: float, x1: float, y0: float, y1: float, printer: PrinterProfile,
+             margin_px: int = 0) -> Rect:
+    px, py = printer.pixel_pitch_mm
+    w, h = printer.resolution
+    return (
+        max(0, math.floor(y0 / py + 1e-9) - margin_px), min(h, math.ceil(y1 / py - 1e-9)
+                                                             + margin_px),
+        max(0, math.floor(x0 / px + 1e-9) - margin_px), min(w, math.ceil(x1 / px - 1e-9)
+                                                             + margin_px),
+    )
+
+
+def _lift(pl: Placement, dz: float) -> Placement:
+    d = np.array([0.0, 0.0, dz])
+    return Placement(pl.rotation, pl.translation + d, pl.lo + d, pl.hi + d)
+
+
+def plate_setup(spec: Any, base_dir: Path, printer: PrinterProfile) -> tuple[PlateSetup,
+                                                                               Design | None]:
+    """Place every copy of every part, plan supports and pads; every check before slicing."""
+    from dlpprep.build import shape_from_spec  # the one place objects become shapes
+    from dlpprep.job import PartSpec
+
+    ix, iy = printer.image_extent_mm
+    area = (min(printer.build.area_mm[0], ix), min(printer.build.area_mm[1], iy))
+    layer_mm = spec.layer_um / 1000.0
+    entries = spec.parts or [PartSpec(object=spec.object, scaffold=spec.scaffold,
+                                      orientation=spec.orientation, position_mm=spec.position_mm)]
+    base = spec.base
+    sup = spec.supports if spec.supports is not None and spec.supports.enabled else None
+    pad_layers = math.ceil(base.thickness_mm / layer_mm - 1e-9) if base else 0
+    z0 = pad_layers * layer_mm + (sup.height_mm if sup else 0.0)
+    margin = base.margin_mm if base and not base.shared else 0.0
+    top_mode = boundary_mode(spec.boundary)
+
+    resolved = []
+    footprints: list[Footprint] = []
+    for n, e in enumerate(entries):
+        design = None
+        if e.scaffold is not None:
+            sc = e.scaffold
+            design = design_scaffold(sc.type, sc.pore_um, sc.strut_um, sc.porosity, sc.method)
+        shape = shape_from_spec(e, base_dir)
+        o = e.orientation
+        rotation = orientation_matrix(o if isinstance(o, str) else o.model_dump())
+        lo, hi = shape.bounds(rotation)
+        label = e.name or f"part {n + 1} ({e.object.kind})"
+        resolved.append((e, label, design, shape, rotation, lo, hi))
+        for c in range(e.copies):
+            name = label if e.copies == 1 else f"{label} #{c + 1}"
+            footprints.append(Footprint(name, float(hi[0] - lo[0]) + 2 * margin,
+                                        float(hi[1] - lo[1]) + 2 * margin,
+                                        tuple(e.position_mm) if e.position_mm else None))
+    if len(footprints) == 1 and footprints[0].centre_mm is None:
+        centres = [(area[0] / 2.0, area[1] / 2.0)]
+        if footprints[0].width_mm > area[0] or footprints[0].depth_mm > area[1]:
+            centres = pack(footprints, area, spec.packing.gap_mm)  # raises, naming it
+    else:
+        centres = pack(footprints, area, spec.packing.gap_mm)
+
+    parts: list[PlacedPart] = []
+    pad_rects: list[Rect] = []
+    it = iter(zip(footprints, centres, strict=True))
+    for e, _label, design, shape, rotation, lo, hi in resolved:
+        mode, skin_mm = boundary_mode(e.boundary) if e.boundary is not None else top_mode
+        base_supports: Supports | None = None
+        first: Placement | None = None
+        for _c in range(e.copies):
+            fp, centre = next(it)
+            pl = place(lo, hi, rotation, area, printer.build.max_height_mm - z0, centre)
+            pl = _lift(pl, z0)
+            sc = e.scaffold
+            skin = {}  # a scaffold's own skin (dlpprep.design.skin), where the job gives one
+            if sc is not None and getattr(sc, "skin_um", None):
+                skin = {"skin_mm": sc.skin_um / 1000.0, "skin_faces": tuple(sc.skin_faces)}
+            setup = SliceSetup(
+                printer=printer, shape=shape, placement=pl, layer_mm=layer_mm, design=design,
+                frame=sc.frame if sc else "part",
+                origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
+                antialias=spec.slicing.antialias, supersample=spec.slicing.supersample, **skin,
+            )
+            supports = None
+            if sup is not None:
+                if base_supports is None:
+                    params = SupportParams(sup.tip_diameter_mm, sup.diameter_mm, sup.angle_deg,
+                                           sup.spacing_mm, sup.height_mm, sup.tip_length_mm)
+                    base_supports = plan_supports(shape, pl, params, pad_layers * layer_mm,
+                                                  layer_mm, design, setup.frame, setup.origin_mm)
+                    first = pl
+                    supports = base_supports
+                elif setup.frame == "machine":  # the lattice differs per copy: plan afresh
+                    supports = plan_supports(shape, pl, base_supports.params,
+                                             pad_layers * layer_mm, layer_mm, design,
+                                             setup.frame, setup.origin_mm)
+                else:
+                    assert first is not None
+                    d = pl.translation - first.translation
+                    supports = replace(base_supports, x=base_supports.x + d[0],
+                                       y=base_supports.y + d[1])
+            x0, y0 = pl.lo[0] - margin, pl.lo[1] - margin
+            x1, y1 = pl.hi[0] + margin, pl.hi[1] + margin
+            if base and not base.shared:
+                pad_rects.append(_px_rect(x0, x1, y0, y1, printer))
+            r = sup.diameter_mm / 2 if sup else 0.0
+            window = _px_rect(min(x0, pl.lo[0] - r), max(x1, pl.hi[0] + r),
+                              min(y0, pl.lo[1] - r), max(y1, pl.hi[1] + r), printer, 1)
+            parts.append(PlacedPart(fp.name, setup, mode, skin_mm, supports, window))
+    if base and base.shared:
+        m = base.margin_mm
+        lo = np.min([p.setup.placement.lo for p in parts], axis=0)
+        hi = np.max([p.setup.placement.hi for p in parts], axis=0)
+        if lo[0] - m < 0 or lo[1] - m < 0 or hi[0] + m > area[0] or hi[1] + m > area[1]:
+            raise PlacementError(
+                f"the shared pad ({m:g} mm around all parts) reaches outside the build area",
+                field="base.margin_mm", fix="reduce the margin or print fewer parts",
+            )
+        pad_rects.append(_px_rect(lo[0] - m, hi[0] + m, lo[1] - m, hi[1] + m, printer))
+    designs = [p.setup.design for p in parts]
+    common = designs[0] if all(d == designs[0] for d in designs) else None
+    plate = PlateSetup(printer, layer_mm, parts, pad_layers, pad_rects,
+                       spec.slicing.antialias, sup.angle_deg if sup else 30.0)
+    return plate, common
+

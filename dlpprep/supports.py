@@ -1,0 +1,196 @@
+"""Supports: tapered pillars (implicit cylinders and cones) from the pad to the part's underside.
+
+Where they go is decided on the object's outer envelope (its inside test, never the lattice), so
+no pillar enters a pore: a coarse height map ``H(x, y)`` of the envelope's underside is sampled
+from the shape layer by layer; a point needs support if it is a lowest point (a local minimum of
+``H``) or lies on a downward-facing surface steeper than ``angle_deg`` from vertical (for the
+surface ``z = H``, ``sin θ = 1/√(1 + |∇H|²)``). One pillar per ``spacing_mm`` cell; inside a cell
+the contact goes where the lattice is most solid just above the surface, so tips meet struts.
+
+A pillar is a cylinder of ``diameter_mm`` up to ``tip_length_mm`` below the contact, then a cone
+down to ``tip_diameter_mm`` (small, to break off), then that tip up to the contact. Its layer
+cross-section is a disc, so the layer field is the exact planar distance ``|q − c| − r(z)``;
+it is clipped to outside the object and combined with the part by ``min`` (union).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from dlpprep.design.architecture import Design
+from dlpprep.placement import Placement
+
+
+@dataclass(frozen=True)
+class SupportParams:
+    tip_diameter_mm: float = 0.3
+    diameter_mm: float = 0.5
+    angle_deg: float = 30.0
+    spacing_mm: float = 2.5
+    height_mm: float = 1.0  # clearance between the pad and the part's lowest point
+    tip_length_mm: float = 0.6
+
+
+@dataclass
+class Supports:
+    """Pillars of one part: contact points (build mm), pillar base height."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z_top: np.ndarray
+    z_base: float
+    params: SupportParams
+    kinds: np.ndarray  # "lowest" or "overhang" per pillar
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    @property
+    def z_max(self) -> float:
+        return float(self.z_top.max()) + self.params.tip_diameter_mm + 0.2 if len(self) else 0.0
+
+    def radius(self, z: float) -> np.ndarray:
+        """Pillar radius at height z (0 where a pillar is absent)."""
+        p = self.params
+        below = self.z_top - z  # distance under the contact
+        frac = np.clip(below / max(p.tip_length_mm, 1e-9), 0.0, 1.0)
+        r = p.tip_diameter_mm / 2 + (p.diameter_mm - p.tip_diameter_mm) / 2 * frac
+        active = (z >= self.z_base) & (z <= self.z_top + p.tip_diameter_mm + 0.2)
+        return np.where(active, r, 0.0)
+
+    def layer_sdf(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """Planar signed distance of the union of pillars at height z on the grid (mm)."""
+        out = np.full((len(ys), len(xs)), np.inf, dtype=np.float32)
+        r = self.radius(z)
+        if not len(xs) or not len(ys):
+            return out
+        px = float(xs[1] - xs[0]) if len(xs) > 1 else 1.0
+        py = float(ys[1] - ys[0]) if len(ys) > 1 else 1.0
+        for i in np.flatnonzero(r > 0):
+            ri = r[i]
+            j0 = max(0, int(math.floor((self.x[i] - ri - xs[0]) / px)) - 1)
+            j1 = min(len(xs), int(math.ceil((self.x[i] + ri - xs[0]) / px)) + 2)
+            i0 = max(0, int(math.floor((self.y[i] - ri - ys[0]) / py)) - 1)
+            i1 = min(len(ys), int(math.ceil((self.y[i] + ri - ys[0]) / py)) + 2)
+            if j0 >= j1 or i0 >= i1:
+                continue
+            dx = (xs[j0:j1] - self.x[i])[None, :]
+            dy = (ys[i0:i1] - self.y[i])[:, None]
+            d = (np.sqrt(dx * dx + dy * dy) - ri).astype(np.float32)
+            np.minimum(out[i0:i1, j0:j1], d, out=out[i0:i1, j0:j1])
+        return out
+
+    def volume_mm3(self) -> float:
+        """Analytic volume of the pillars before clipping (cylinder + frustum + tip)."""
+        p = self.params
+        r_, R = p.tip_diameter_mm / 2, p.diameter_mm / 2
+        total = 0.0
+        for zt in self.z_top:
+            cone = min(p.tip_length_mm, zt - self.z_base)
+            rb = r_ + (R - r_) * cone / max(p.tip_length_mm, 1e-9)
+            total += math.pi * cone / 3 * (rb * rb + rb * r_ + r_ * r_)
+            total += math.pi * R * R * max(0.0, zt - self.z_base - p.tip_length_mm)
+        return total
+
+    def to_dict(self) -> dict:
+        return {
+            "count": len(self),
+            "lowest_points": int(np.count_nonzero(self.kinds == "lowest")),
+            "overhangs": int(np.count_nonzero(self.kinds == "overhang")),
+            "base_z_mm": round(self.z_base, 6),
+            "contacts_mm": [
+                [round(float(a), 4), round(float(b), 4), round(float(c), 4)]
+                for a, b, c in zip(self.x, self.y, self.z_top, strict=True)
+            ],
+        }
+
+
+def underside_height_map(shape, placement: Placement, grid_mm: float, dz_mm: float):
+    """(xs, ys, H): the lowest build z at which each grid point is inside the object's envelope
+    (inf where the object never covers it), sampled every ``dz_mm`` from the part's bottom."""
+    lo, hi = placement.lo, placement.hi
+    nx = max(2, int(math.ceil((hi[0] - lo[0]) / grid_mm)))
+    ny = max(2, int(math.ceil((hi[1] - lo[1]) / grid_mm)))
+    xs = lo[0] + (np.arange(nx) + 0.5) * (hi[0] - lo[0]) / nx
+    ys = lo[1] + (np.arange(ny) + 0.5) * (hi[1] - lo[1]) / ny
+    h = np.full((ny, nx), np.inf)
+    z = lo[2] + dz_mm / 2
+    while z < hi[2]:
+        inside = np.broadcast_to(shape.layer_sdf(placement, z, xs, ys) < 0, h.shape)
+        new = inside & ~np.isfinite(h)
+        h[new] = z - dz_mm / 2  # the surface lies within the half step below the sample
+        if np.isfinite(h).all():
+            break
+        z += dz_mm
+    return xs, ys, h
+
+
+def _lattice(design: Design, placement: Placement, frame: str, origin, x, y, z) -> np.ndarray:
+    b = np.stack([x, y, z])
+    if frame == "machine":
+        p = b
+    else:
+        p = placement.rotation.T @ (b - placement.translation[:, None])
+    p = p + np.asarray(origin, dtype=float)[:, None]
+    g = design.poly.evaluate(p[0], p[1], p[2], design.period_coefficient_per_mm)
+    return g - design.level_constant
+
+
+def plan_supports(
+    shape,
+    placement: Placement,
+    params: SupportParams,
+    z_base: float,
+    layer_mm: float,
+    design: Design | None = None,
+    frame: str = "part",
+    origin_mm=(0.0, 0.0, 0.0),
+) -> Supports:
+    """Contact points for one placed part (its placement already raised onto the supports)."""
+    grid = max(0.1, 2 * layer_mm, params.spacing_mm / 40)
+    xs, ys, h = underside_height_map(shape, placement, grid, layer_mm)
+    finite = np.isfinite(h)
+    hf = np.where(finite, h, np.nan)
+    with np.errstate(invalid="ignore"):
+        gy, gx = np.gradient(hf, ys, xs) if min(h.shape) > 1 else (hf * 0, hf * 0)
+        slope = np.sqrt(gx * gx + gy * gy)
+        sin_theta = 1.0 / np.sqrt(1.0 + slope * slope)  # angle of the surface from vertical
+        overhang = finite & np.isfinite(slope) & (
+            sin_theta > math.sin(math.radians(params.angle_deg))
+        )
+    lowest = finite & (h <= ndimage.minimum_filter(np.where(finite, h, np.inf), size=3,
+                                                   mode="constant", cval=np.inf) + 1e-9)
+    # keep pillars within the footprint
+    rr = params.diameter_mm / 2
+    inset = ((xs[None, :] >= placement.lo[0] + rr) & (xs[None, :] <= placement.hi[0] - rr)
+             & (ys[:, None] >= placement.lo[1] + rr) & (ys[:, None] <= placement.hi[1] - rr))
+    lowest &= inset
+    overhang &= inset
+    score = np.zeros_like(h)
+    cand = lowest | overhang
+    if design is not None and cand.any():
+        ii, jj = np.nonzero(cand)
+        score[ii, jj] = _lattice(design, placement, frame, origin_mm, xs[jj], ys[ii],
+                                 h[ii, jj] + layer_mm)
+    cell_x = np.floor((xs - placement.lo[0]) / params.spacing_mm).astype(int)
+    cell_y = np.floor((ys - placement.lo[1]) / params.spacing_mm).astype(int)
+    picks: list[tuple[float, float, float, str]] = []
+    for cy in np.unique(cell_y):
+        rows = np.flatnonzero(cell_y == cy)
+        for cx in np.unique(cell_x):
+            cols = np.flatnonzero(cell_x == cx)
+            sub = np.ix_(rows, cols)
+            for mask, kind in ((lowest[sub], "lowest"), (overhang[sub], "overhang")):
+                if mask.any():
+                    s = np.where(mask, score[sub], np.inf)
+                    i, j = np.unravel_index(int(np.argmin(s)), s.shape)
+                    r, c = rows[i], cols[j]
+                    picks.append((float(xs[c]), float(ys[r]), float(h[r, c]), kind))
+                    break
+    arr = np.array([p[:3] for p in picks], dtype=float).reshape(-1, 3)
+    return Supports(arr[:, 0], arr[:, 1], arr[:, 2], z_base, params,
+                    np.array([p[3] for p in picks], dtype=object))
