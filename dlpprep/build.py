@@ -28,6 +28,7 @@ from dlpprep.export.png import encode_gray, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
 from dlpprep.placement import orientation_matrix, place
+from dlpprep.plate import plate_setup, uses_plate
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
 from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup
 
@@ -60,8 +61,9 @@ class ResolvedJob:
             "job": self.spec.model_dump(mode="json"),
             "design": self.design.to_dict() if self.design else None,
             "placement": pl.to_dict(),
-            "pixel_window": list(Slicer(self.setup).window),
+            "pixel_window": list(make_slicer(self.setup).window),
             "antialias": self.setup.antialias,
+            **({"plate": self.setup.info()} if hasattr(self.setup, "info") else {}),
         }
 
 
@@ -93,6 +95,9 @@ def resolve(
     """Look up profiles, solve the design, place the part; every check before any slicing."""
     printer = load_printer(spec.printer, spec.printer_overrides or None, base_dir)
     resin = load_resin(spec.resin, base_dir=base_dir) if spec.resin else None
+    if uses_plate(spec):  # several parts, a pad, supports or boundary handling: dlpprep.plate
+        plate, design = plate_setup(spec, base_dir, printer)
+        return _finish_resolve(spec, base_dir, printer, resin, design, plate, output, fmt)
     design = None
     if spec.scaffold is not None:
         sc = spec.scaffold
@@ -115,9 +120,16 @@ def resolve(
         design=design,
         frame=sc.frame if sc else "part",
         origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
+        skin_mm=sc.skin_um / 1000.0 if sc else 0.0,
+        skin_faces=tuple(sc.skin_faces) if sc else ("top", "bottom", "sides"),
         antialias=spec.slicing.antialias,
         supersample=spec.slicing.supersample,
     )
+    return _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt)
+
+
+def _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt) -> ResolvedJob:
+    """Exposure plan, format and output path: the same for one part and for a plate."""
     e = spec.exposure
     plan = plan_for(
         printer,
@@ -125,6 +137,9 @@ def resolve(
         e.burn_in.layers if e.burn_in else None,
         e.burn_in.s if e.burn_in else None,
     )
+    notes: list[str] = []
+    if hasattr(setup, "burn_in_plan"):  # a plate's pad layers are burn-in layers
+        plan, notes = setup.burn_in_plan(plan)
     fmt = fmt or spec.output.format or printer.archive_format
     if fmt not in WRITERS:
         raise JobError(
@@ -139,7 +154,7 @@ def resolve(
     else:
         out = Path.cwd() / (spec.name + WRITERS[fmt].suffix)
     job = ResolvedJob(spec, base_dir, printer, resin, design, setup, plan, out, fmt)
-    job.warnings += _check(job)
+    job.warnings += notes + _check(job)
     return job
 
 
@@ -189,9 +204,14 @@ def _thumb_step(printer: PrinterProfile, max_side: int = 400) -> int:
     return max(1, math.ceil(max(printer.resolution) / max_side))
 
 
+def make_slicer(setup):
+    """The renderer of a setup: a plate's own slicer, else the single-part :class:`Slicer`."""
+    return setup.slicer() if hasattr(setup, "slicer") else Slicer(setup)
+
+
 def _init_worker(setup: SliceSetup, step: int) -> None:
     global _WORKER, _THUMB_STEP
-    _WORKER = Slicer(setup)
+    _WORKER = make_slicer(setup)
     _THUMB_STEP = step
 
 
@@ -210,6 +230,8 @@ def _render(k: int) -> RenderedLayer:
 def render_layers(setup: SliceSetup, jobs: int = 1, step: int = 8) -> Iterator[RenderedLayer]:
     """Layers in order, rendered by ``jobs`` processes (1: in this process)."""
     n = setup.layer_count
+    if hasattr(setup, "prepare"):  # a plate's sequential pass (prune, islands) before forking
+        setup.prepare()
     if jobs <= 1 or n < 4:
         _init_worker(setup, step)
         for k in range(n):
@@ -218,6 +240,8 @@ def render_layers(setup: SliceSetup, jobs: int = 1, step: int = 8) -> Iterator[R
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
     with ctx.Pool(jobs, initializer=_init_worker, initargs=(setup, step)) as pool:
         chunk = max(1, min(8, n // (jobs * 8)))
+        if setup.skin_mm > 0:  # consecutive layers share their neighbours' distance transforms
+            chunk = max(chunk, min(32, n // (jobs * 4)))
         yield from pool.imap(_render, range(n), chunksize=chunk)
 
 

@@ -88,6 +88,14 @@ class ScaffoldSpec(_Strict):
         default="part", description="lattice fixed to the part (rotates with it) or the printer"
     )
     origin_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    skin_um: float = Field(
+        default=0.0, ge=0, description="solid shell of this thickness under the object's surface"
+    )
+    skin_faces: list[Literal["top", "bottom", "sides"]] = Field(
+        default_factory=lambda: ["top", "bottom", "sides"],
+        min_length=1,
+        description="which faces get the skin (docs/mesh-objects.md); others open to the outside",
+    )
 
 
 class Rotation(_Strict):

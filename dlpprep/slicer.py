@@ -57,9 +57,18 @@ class ImplicitShape:
     def layer_sdf(
         self, placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray
     ) -> np.ndarray:
+        return self.obj.sdf(*self._coords(placement, z, xs, ys))
+
+    def layer_inside(
+        self, placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray
+    ) -> np.ndarray:
+        """``layer_sdf < 0`` without computing distances (the binary-mask path)."""
+        return self.obj.inside(*self._coords(placement, z, xs, ys))
+
+    @staticmethod
+    def _coords(placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray) -> list:
         a, b, c = placement.layer_affine(z)
-        coords = [_affine_grid(a[k], b[k], c[k], xs, ys) for k in range(3)]
-        return self.obj.sdf(*coords)
+        return [_affine_grid(a[k], b[k], c[k], xs, ys) for k in range(3)]
 
 
 def _affine_grid(a: float, b: float, c: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -86,6 +95,8 @@ class SliceSetup:
     origin_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     antialias: str = "none"
     supersample: int = 4
+    skin_mm: float = 0.0  # solid shell under the object's surface (dlpprep.design.skin)
+    skin_faces: tuple[str, ...] = ("top", "bottom", "sides")
     extra: dict = field(default_factory=dict)
 
     @property
@@ -112,6 +123,7 @@ class Slicer:
         self.r1 = min(self.height, math.ceil(hi[1] / self.py) + margin)
         self.xs = (np.arange(self.c0, self.c1) + 0.5) * self.px
         self.ys = (np.arange(self.r0, self.r1) + 0.5) * self.py
+        self._skin = None
 
     @property
     def window(self) -> tuple[int, int, int, int]:
@@ -141,15 +153,49 @@ class Slicer:
             return g, gx, gy
         return g
 
-    def solid_binary(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        """Boolean solid mask on the grid: inside the object and inside the lattice."""
-        inside = self.setup.shape.layer_sdf(self.setup.placement, z, xs, ys) < 0
-        inside = np.broadcast_to(inside, (len(ys), len(xs)))
+    def object_inside(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """Boolean inside-the-object mask on the grid (a mesh fills its section directly)."""
+        shape, pl = self.setup.shape, self.setup.placement
+        fill = getattr(shape, "layer_inside", None)
+        inside = fill(pl, z, xs, ys) if fill is not None else shape.layer_sdf(pl, z, xs, ys) < 0
+        return np.broadcast_to(inside, (len(ys), len(xs)))
+
+    def skin_mask(self, k: int) -> np.ndarray | None:
+        """Layer k's solid skin on the window (None without skin or on an empty layer)."""
+        s = self.setup
+        if s.skin_mm <= 0 or s.design is None:
+            return None
+        if self._skin is None:
+            from dlpprep.design.skin import SkinField
+
+            self._skin = SkinField(
+                lambda j: self.object_inside(s.layer_z(j), self.xs, self.ys), s.layer_count,
+                s.layer_mm, self.py, self.px, s.skin_mm, s.skin_faces,
+            )
+        return self._skin.mask(k)
+
+    def solid_binary(
+        self, z: float, xs: np.ndarray, ys: np.ndarray, skin: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Boolean solid mask on the grid: inside the object and inside the lattice (or in
+        ``skin``, a mask on the same grid)."""
+        inside = self.object_inside(z, xs, ys)
         if self.setup.design is None:
             return inside
-        return (self.lattice_value(z, xs, ys) < 0) & inside
+        rows = np.flatnonzero(inside.any(axis=1))
+        if len(rows) == 0:
+            return np.zeros(inside.shape, dtype=bool)
+        cols = np.flatnonzero(inside.any(axis=0))
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        # the lattice only where the object is on this layer (its section's bounding box)
+        lattice = self.lattice_value(z, xs[c0:c1], ys[r0:r1]) < 0
+        if skin is not None:
+            lattice |= skin[r0:r1, c0:c1]
+        out = np.zeros(inside.shape, dtype=bool)
+        out[r0:r1, c0:c1] = lattice & inside[r0:r1, c0:c1]
+        return out
 
-    def _coverage_gradient(self, z: float) -> np.ndarray:
+    def _coverage_gradient(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
         """Coverage in [0, 1] per pixel from the fields and their gradients (one sample each)."""
         xs, ys, px, py = self.xs, self.ys, self.px, self.py
         shape, pl, hw = self.setup.shape, self.setup.placement, (len(self.ys), len(self.xs))
@@ -168,6 +214,8 @@ class Slicer:
             return cov
         g, gx, gy = self.lattice_value(z, xs, ys, derivatives=True)
         cov_g = edge_coverage(g, gx, gy, px, py)
+        if skin is not None:  # skin pixels are solid wherever the object covers them
+            cov_g[skin] = 1.0
         both = (cov > 0) & (cov < 1) & (cov_g > 0) & (cov_g < 1)
         out = cov * cov_g
         if both.any():  # a strut meets the wall inside the pixel: intersect the two tangent
@@ -180,7 +228,7 @@ class Slicer:
             out[both] = (ia & ib).mean(axis=1)
         return out
 
-    def _coverage_supersample(self, z: float) -> np.ndarray:
+    def _coverage_supersample(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
         """Reference coverage: k×k samples per pixel, averaged (rows in strips to bound memory)."""
         k = self.setup.supersample
         offs = (np.arange(k) + 0.5) / k - 0.5
@@ -190,7 +238,10 @@ class Slicer:
         for r in range(0, len(self.ys), strip):
             ys = self.ys[r : r + strip]
             sub_y = (ys[:, None] + offs[None, :] * self.py).ravel()
-            solid = self.solid_binary(z, sub_x, sub_y).astype(np.float32)
+            sub_skin = None if skin is None else np.repeat(
+                np.repeat(skin[r : r + len(ys)], k, axis=0), k, axis=1
+            )
+            solid = self.solid_binary(z, sub_x, sub_y, sub_skin).astype(np.float32)
             out[r : r + len(ys)] = solid.reshape(len(ys), k, len(self.xs), k).mean(axis=(1, 3))
         return out
 
@@ -200,9 +251,14 @@ class Slicer:
         """uint8 mask of layer k on the evaluated window (not mirrored)."""
         z = self.setup.layer_z(k)
         mode = self.setup.antialias
+        skin = self.skin_mask(k)
         if mode == "none":
-            return self.solid_binary(z, self.xs, self.ys).astype(np.uint8) * np.uint8(255)
-        cov = self._coverage_gradient(z) if mode == "gradient" else self._coverage_supersample(z)
+            solid = self.solid_binary(z, self.xs, self.ys, skin)
+            return solid.astype(np.uint8) * np.uint8(255)
+        if mode == "gradient":
+            cov = self._coverage_gradient(z, skin)
+        else:
+            cov = self._coverage_supersample(z, skin)
         return np.rint(cov * 255.0).astype(np.uint8)
 
     def layer(self, k: int) -> np.ndarray:

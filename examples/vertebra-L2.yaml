@@ -1,0 +1,19 @@
+# The paper's closing demonstration (Walker et al. 2017, Fig. 13): a CT-derived lumbar vertebra
+# made porous with 200 µm struts and 700 µm pores, printed upright on the EnvisionTEC D4K.
+# Mesh: VerSe sub-verse004 L2 (CC BY-SA 2.0, see data/README.md).
+name: vertebra-L2
+printer: envisiontec-d4k
+object:
+  mesh: {path: data/vertebra-L2-verse004.stl, units: mm, scale: 1.0}
+scaffold:
+  type: gyroid
+  pore_um: 700
+  strut_um: 200
+  method: exact
+  frame: part          # the lattice turns with the part; "machine" keeps it on the printer axes
+  # skin_um: 300       # uncomment for a solid 300 µm shell (cortical-bone-like)
+orientation: vertical
+layer_um: 50
+output:
+  path: out/vertebra-L2.zip
+  format: zip
