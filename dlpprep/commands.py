@@ -85,8 +85,9 @@ def build(job_file, output, fmt, jobs, antialias, strict, quiet) -> None:
     job = resolve(spec, base, output, fmt)
     pl = job.setup.placement
     size = pl.hi - pl.lo
+    what = (f"plate of {len(job.setup.parts)} parts" if spec.parts else "part")
     err_console.print(
-        f"[bold]{spec.name}[/]: {job.printer.id}, part {size[0]:.2f} × {size[1]:.2f} × "
+        f"[bold]{spec.name}[/]: {job.printer.id}, {what} {size[0]:.2f} × {size[1]:.2f} × "
         f"{size[2]:.2f} mm at {_orientation_label(spec.orientation)}, "
         f"{job.layer_count} layers of {spec.layer_um:g} µm → {job.format}"
     )
@@ -118,6 +119,8 @@ def build(job_file, output, fmt, jobs, antialias, strict, quiet) -> None:
             f"design: C = {d.level_constant:.4f}, N = {d.period_coefficient_per_mm / math.pi:.4f}π"
             f" rad/mm, cell {d.cell_size_mm:.3f} mm, porosity {d.porosity:.4f}"
         )
+    if hasattr(job.setup, "summary_lines"):  # a build plate: volumes, pruning, islands
+        lines += job.setup.summary_lines()
     for line in lines:
         err_console.print(line)
     _after_build_checks(job, result, strict)

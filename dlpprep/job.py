@@ -125,15 +125,91 @@ class SlicingSpec(_Strict):
     jobs: int | None = Field(default=None, ge=1, description="worker processes; default: cores")
 
 
+class BoundarySpec(_Strict):
+    """What to do where the object's walls cut the lattice (docs/build-plate.md)."""
+
+    mode: Literal["keep", "prune", "skin"] = "keep"
+    skin_mm: float = Field(default=0.15, gt=0, le=5)
+
+
+Boundary = Literal["keep", "prune", "skin"] | BoundarySpec
+
+
+class PartSpec(_Strict):
+    """One entry of ``parts:``: an object with its own scaffold, orientation and copies."""
+
+    name: str | None = None
+    object: ObjectSpec
+    scaffold: ScaffoldSpec | None = None
+    orientation: Literal["vertical", "45", "90"] | Rotation = "vertical"
+    copies: int = Field(default=1, ge=1, le=1000)
+    position_mm: tuple[float, float] | None = None
+    boundary: Boundary | None = None
+
+    @field_validator("orientation", mode="before")
+    @classmethod
+    def _orientation_str(cls, v: Any) -> Any:
+        return _orientation_value(v)
+
+    @model_validator(mode="after")
+    def _one_position(self) -> PartSpec:
+        if self.position_mm is not None and self.copies != 1:
+            raise ValueError("position_mm places one copy: give copies: 1 (or leave it out)")
+        return self
+
+
+class BaseSpec(_Strict):
+    """A solid pad under each part (or one under all, ``shared: true``), exposed as burn-in."""
+
+    thickness_mm: float = Field(gt=0, le=20)
+    margin_mm: float = Field(default=1.0, ge=0, le=50)
+    shared: bool = False
+
+
+class SupportsSpec(_Strict):
+    enabled: bool = True
+    tip_diameter_mm: float = Field(default=0.3, gt=0)
+    diameter_mm: float = Field(default=0.4, gt=0)
+    angle_deg: float = Field(default=30.0, ge=0, lt=90)
+    spacing_mm: float = Field(default=2.5, gt=0)
+    height_mm: float = Field(default=1.0, ge=0, description="clearance under the lowest point")
+    tip_length_mm: float = Field(default=0.6, gt=0)
+
+    @model_validator(mode="after")
+    def _tip_not_wider(self) -> SupportsSpec:
+        if self.tip_diameter_mm > self.diameter_mm:
+            raise ValueError("tip_diameter_mm must not exceed diameter_mm (the tip breaks off)")
+        return self
+
+
+class PackingSpec(_Strict):
+    gap_mm: float = Field(default=2.0, ge=0)
+
+
+def _orientation_value(v: Any) -> Any:
+    if isinstance(v, int | float) and not isinstance(v, bool):
+        if float(v) in (45.0, 90.0):
+            return str(int(v))
+        if float(v) == 0.0:
+            return "vertical"
+        raise ValueError("use vertical, 45, 90 or {rx, ry, rz} for other angles")
+    return v
+
+
 class JobSpec(_Strict):
     name: str = Field(min_length=1)
     printer: str
     printer_overrides: dict[str, Any] = Field(default_factory=dict)
     resin: str | None = None
-    object: ObjectSpec
+    object: ObjectSpec | None = None
+    parts: list[PartSpec] | None = Field(default=None, min_length=1)
     scaffold: ScaffoldSpec | None = None
     orientation: Literal["vertical", "45", "90"] | Rotation = "vertical"
     position_mm: tuple[float, float] | None = None
+    base: BaseSpec | None = None
+    supports: SupportsSpec | None = None
+    boundary: Boundary = "keep"
+    packing: PackingSpec = Field(default_factory=PackingSpec)
     layer_um: float = Field(default=50.0, gt=0, le=1000)
     exposure: ExposureSpec = Field(default_factory=ExposureSpec)
     output: OutputSpec = Field(default_factory=OutputSpec)
@@ -149,6 +225,18 @@ class JobSpec(_Strict):
                 return "vertical"
             raise ValueError("use vertical, 45, 90 or {rx, ry, rz} for other angles")
         return v
+
+    @model_validator(mode="after")
+    def _object_or_parts(self) -> JobSpec:
+        if (self.object is None) == (self.parts is None):
+            raise ValueError("give exactly one of object (one part) or parts (a list of parts)")
+        if self.parts is not None:
+            top = {"scaffold", "orientation", "position_mm"} & self.model_fields_set
+            if top:
+                raise ValueError(
+                    f"with parts, give {', '.join(sorted(top))} inside each part, not at the top"
+                )
+        return self
 
 
 def parse_job(data: Any, base_dir: Path | None = None, source: str = "job") -> tuple[JobSpec, Path]:

@@ -221,6 +221,9 @@ class PlateSlicer:
         self.width, self.height = pr.resolution
         self.px, self.py = pr.pixel_pitch_mm
         self.slicers = [Slicer(p.setup) for p in setup.parts]
+        # tips bite this far into the envelope (one pixel or layer) so that contact does not
+        # hinge on where the pixel grid falls; pillars never reach further into the pores
+        self.bite_mm = max(self.px, self.py, setup.layer_mm)
         rects = [p.window for p in setup.parts] + list(setup.pad_rects)
         self.r0 = min(r[0] for r in rects)
         self.r1 = max(r[1] for r in rects)
@@ -263,7 +266,7 @@ class PlateSlicer:
             if p.mode == "skin":
                 out[self._skin(p, z, xs, ys, sdf)] = 255
         if p.supports is not None and z <= p.supports.z_max:
-            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & (sdf >= 0)
+            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & (sdf >= -self.bite_mm)
             out[pillars] = 255
             sup |= pillars
         if self.apply_removed:

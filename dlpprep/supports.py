@@ -28,7 +28,7 @@ from dlpprep.placement import Placement
 @dataclass(frozen=True)
 class SupportParams:
     tip_diameter_mm: float = 0.3
-    diameter_mm: float = 0.5
+    diameter_mm: float = 0.4
     angle_deg: float = 30.0
     spacing_mm: float = 2.5
     height_mm: float = 1.0  # clearance between the pad and the part's lowest point
