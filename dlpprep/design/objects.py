@@ -26,6 +26,11 @@ class Box:
         inside = np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
         return outside + inside
 
+    def inside(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """sdf < 0 without the distance: three comparisons, broadcast only at the end."""
+        hx, hy, hz = (s / 2.0 for s in self.size_mm)
+        return (np.abs(x) < hx) & (np.abs(y) < hy) & (np.abs(z) < hz)
+
     def half_extent(self, rotation: np.ndarray) -> np.ndarray:
         return np.abs(rotation) @ (np.asarray(self.size_mm, dtype=float) / 2.0)
 
@@ -40,6 +45,9 @@ class Sphere:
 
     def sdf(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         return np.sqrt(x * x + y * y + z * z) - self.diameter_mm / 2.0
+
+    def inside(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return x * x + y * y + z * z < (self.diameter_mm / 2.0) ** 2
 
     def half_extent(self, rotation: np.ndarray) -> np.ndarray:
         return np.full(3, self.diameter_mm / 2.0)
@@ -62,6 +70,9 @@ class Cylinder:
         dz = np.abs(z) - self.height_mm / 2.0
         outside = np.sqrt(np.maximum(dr, 0.0) ** 2 + np.maximum(dz, 0.0) ** 2)
         return outside + np.minimum(np.maximum(dr, dz), 0.0)
+
+    def inside(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return (x * x + y * y < (self.diameter_mm / 2.0) ** 2) & (np.abs(z) < self.height_mm / 2)
 
     def half_extent(self, rotation: np.ndarray) -> np.ndarray:
         axis = rotation[:, 2]
@@ -92,6 +103,10 @@ class Ellipsoid:
         with np.errstate(divide="ignore", invalid="ignore"):
             d = k0 * (k0 - 1.0) / k1
         return np.where(k1 > 0, d, -min(rx, ry, rz))
+
+    def inside(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        rx, ry, rz = (s / 2.0 for s in self.size_mm)
+        return (x / rx) ** 2 + (y / ry) ** 2 + (z / rz) ** 2 < 1.0
 
     def half_extent(self, rotation: np.ndarray) -> np.ndarray:
         radii = np.asarray(self.size_mm, dtype=float) / 2.0
