@@ -1,0 +1,147 @@
+"""Small pure functions over layer masks: envelope (convex hull), islands, row spans.
+
+Units are pixels; (x, y) = (column, row) with pixel (i, j) covering [j, j+1) × [i, i+1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import ConvexHull, QhullError
+
+EIGHT = np.ones((3, 3), dtype=bool)  # 8-connectivity, as UVtools' contour-based detection
+
+
+def hull(solid: np.ndarray) -> tuple[float, np.ndarray]:
+    """Area (px²) and counter-clockwise vertices (x, y) of the convex hull of the solid pixels
+    (their squares, not their centres, so a filled rectangle's hull is that rectangle).
+
+    Only each row's leftmost and rightmost pixel can be hull vertices, so the hull is taken of
+    at most 4 points per row.
+    """
+    rows = np.flatnonzero(solid.any(axis=1))
+    if rows.size == 0:
+        return 0.0, np.zeros((0, 2))
+    sub = solid[rows]
+    left = sub.argmax(axis=1)
+    right = sub.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
+    r = rows.astype(float)
+    pts = np.concatenate([
+        np.stack([left, r], 1), np.stack([left, r + 1], 1),
+        np.stack([right + 1.0, r], 1), np.stack([right + 1.0, r + 1], 1),
+    ]).astype(float)
+    try:
+        h = ConvexHull(pts)
+    except QhullError:  # pragma: no cover - corner points never all lie on one line
+        return float(np.count_nonzero(solid)), pts
+    return float(h.volume), pts[h.vertices]
+
+
+def hull_mask(vertices: np.ndarray, shape: tuple[int, int], origin: tuple[int, int] = (0, 0)
+              ) -> np.ndarray:
+    """Pixels whose centre lies in the convex polygon ``vertices`` (image px), on a crop of
+    ``shape`` whose top-left pixel is ``origin`` = (row, col)."""
+    h, w = shape
+    out = np.zeros(shape, dtype=bool)
+    if len(vertices) < 3:
+        return out
+    yc = np.arange(h) + origin[0] + 0.5
+    xl = np.full(h, np.inf)
+    xr = np.full(h, -np.inf)
+    v = np.asarray(vertices, float)
+    for (x1, y1), (x2, y2) in zip(v, np.roll(v, -1, axis=0), strict=True):
+        lo, hi = min(y1, y2), max(y1, y2)
+        sel = (yc >= lo) & (yc <= hi)
+        if not sel.any():
+            continue
+        if y1 == y2:
+            xs = np.array([min(x1, x2), max(x1, x2)])
+            xl[sel] = np.minimum(xl[sel], xs[0])
+            xr[sel] = np.maximum(xr[sel], xs[1])
+            continue
+        x = x1 + (yc[sel] - y1) * (x2 - x1) / (y2 - y1)
+        xl[sel] = np.minimum(xl[sel], x)
+        xr[sel] = np.maximum(xr[sel], x)
+    xc = np.arange(w) + origin[1] + 0.5
+    return (xc[None, :] >= xl[:, None]) & (xc[None, :] <= xr[:, None])
+
+
+def islands(solid: np.ndarray, below: np.ndarray | None, min_support_px: int = 1
+            ) -> list[tuple[int, tuple[float, float]]]:
+    """Connected components (8-connected) of ``solid`` resting on fewer than ``min_support_px``
+    solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y))."""
+    if below is None or not solid.any():
+        return []
+    lab, n = ndimage.label(solid, structure=EIGHT)
+    if n == 0:
+        return []
+    support = np.bincount(lab[solid & below], minlength=n + 1)
+    floating = np.flatnonzero(support[1:] < min_support_px) + 1
+    if floating.size == 0:
+        return []
+    size = np.bincount(lab.ravel(), minlength=n + 1)
+    rows, cols = np.nonzero(np.isin(lab, floating))
+    ids = lab[rows, cols]
+    sy = np.bincount(ids, weights=rows + 0.5, minlength=n + 1)
+    sx = np.bincount(ids, weights=cols + 0.5, minlength=n + 1)
+    return [(int(size[i]), (float(sx[i] / size[i]), float(sy[i] / size[i]))) for i in floating]
+
+
+def block_mean(img: np.ndarray, f: int) -> np.ndarray:
+    """Downsample by averaging f×f blocks (keeps thin struts visible as grey)."""
+    if f <= 1:
+        return img.astype(np.float32)
+    h, w = img.shape
+    ph, pw = -h % f, -w % f
+    a = np.pad(img.astype(np.float32), ((0, ph), (0, pw)))
+    return a.reshape(a.shape[0] // f, f, a.shape[1] // f, f).mean(axis=(1, 3))
+
+
+def hull3d_sections(layer_vertices: list[np.ndarray]) -> list[tuple[float, np.ndarray]]:
+    """Sections at each layer's mid-plane of the 3-D convex hull of the solid.
+
+    ``layer_vertices[k]`` is layer k's 2-D hull (image px); its slab spans z = k..k+1 (layer
+    units), so the 3-D hull is that of every vertex at both heights. Returns (area px²,
+    vertices) per layer; layers outside the hull get (0, empty).
+    """
+    pts = [np.column_stack([v, np.full(len(v), z)]) for k, v in enumerate(layer_vertices)
+           if len(v) for z in (k, k + 1)]
+    n = len(layer_vertices)
+    empty = (0.0, np.zeros((0, 2)))
+    if not pts:
+        return [empty] * n
+    p = np.concatenate(pts)
+    zs = np.unique(p[:, 2])
+    if len(zs) == 2 or np.ptp(p[:, 0]) == 0 or np.ptp(p[:, 1]) == 0:  # one slab: flat hull
+        return [(hull_of_points(p[:, :2]) if zs[0] <= k + 0.5 <= zs[-1] else empty)
+                for k in range(n)]
+    try:
+        h = ConvexHull(p)
+    except QhullError:  # pragma: no cover - degenerate stacks fall back to per-layer hulls
+        return [hull_of_points(v) if len(v) else empty for v in layer_vertices]
+    tri = p[h.simplices]  # (m, 3, 3)
+    a = tri.reshape(-1, 3)[np.arange(3 * len(tri))]
+    b = np.roll(tri, -1, axis=1).reshape(-1, 3)
+    out = []
+    for k in range(n):
+        c = k + 0.5
+        cross = (a[:, 2] - c) * (b[:, 2] - c) < 0
+        if not cross.any():
+            out.append(empty)
+            continue
+        aa, bb = a[cross], b[cross]
+        t = (c - aa[:, 2]) / (bb[:, 2] - aa[:, 2])
+        out.append(hull_of_points(aa[:, :2] + t[:, None] * (bb[:, :2] - aa[:, :2])))
+    return out
+
+
+def hull_of_points(xy: np.ndarray) -> tuple[float, np.ndarray]:
+    """Area and counter-clockwise vertices of the 2-D convex hull of points."""
+    xy = np.unique(np.round(np.asarray(xy, float), 9), axis=0)
+    if len(xy) < 3:
+        return 0.0, xy
+    try:
+        h = ConvexHull(xy)
+    except QhullError:
+        return 0.0, xy
+    return float(h.volume), xy[h.vertices]

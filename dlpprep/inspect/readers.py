@@ -1,0 +1,375 @@
+"""Archive readers: ChiTuBox zip, Prusa SL1/SL1S and PNG folders, from dlpprep or other tools.
+
+Everything is read from the format's own files (``run.gcode`` header and body, ``config.ini``,
+``prusaslicer.ini``, the layer PNGs), never from ``dlpprep.json``: that file is only kept as
+``Archive.dlpprep`` so that the designed values can be compared with what the layers hold.
+Layers are decoded one at a time (:meth:`Archive.iter_layers`).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import struct
+import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dlpprep.errors import ArchiveError
+
+try:  # ISA-L inflates the same zlib streams several times faster
+    from isal.isal_zlib import decompress as _inflate
+except ImportError:  # pragma: no cover
+    from zlib import decompress as _inflate
+
+SL1_FIRST_SLOW_LAYERS = 3  # SL1 firmware: layers at expTimeFirst before the fade
+# printers whose prusaslicer.ini may be missing (PrusaSlicer 2.5 PrusaResearch.ini)
+_SL1_DISPLAYS = {
+    "SL1": {"display_width": "120.96", "display_height": "68.04", "display_pixels_x": "2560",
+            "display_pixels_y": "1440", "display_orientation": "portrait"},
+    "SL1S": {"display_width": "128", "display_height": "81", "display_pixels_x": "2560",
+             "display_pixels_y": "1620", "display_orientation": "portrait"},
+}
+
+
+@dataclass
+class Archive:
+    """What the archive says about itself, and access to its layers."""
+
+    path: Path
+    format: str  # "zip" | "sl1" | "png"
+    layer_names: list[str]
+    layer_height_mm: float
+    resolution_px: tuple[int, int]  # (width, height) of the layer PNGs
+    pixel_pitch_um: tuple[float, float]  # (along columns, along rows)
+    layer_exposure_s: list[float]
+    bottom_layer_count: int
+    bottom_exposure_s: float
+    exposure_s: float
+    fade_layers: int = 0
+    machine_z_mm: float | None = None
+    mirror: tuple[bool, bool] | None = None
+    machine: str = ""
+    header: dict[str, str] = field(default_factory=dict)
+    dlpprep: dict[str, Any] | None = None
+    notes: list[str] = field(default_factory=list)  # inconsistencies found while reading
+
+    @property
+    def layer_count(self) -> int:
+        return len(self.layer_names)
+
+    # ------------------------------------------------------------------------------ layers
+
+    def _read(self, name: str) -> bytes:
+        if self.format == "png":
+            return (self.path / name).read_bytes()
+        with zipfile.ZipFile(self.path) as zf:
+            return zf.read(name)
+
+    def read_layer(self, k: int) -> np.ndarray:
+        return decode_layer(self._read(self.layer_names[k]), self.layer_names[k])
+
+    def iter_layers(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
+        """Layers ``start``..``stop``-1 in order as (H, W) uint8 arrays, one decoded at a time."""
+        names = self.layer_names[start:stop]
+        if self.format == "png":
+            for name in names:
+                yield decode_layer((self.path / name).read_bytes(), name)
+            return
+        with zipfile.ZipFile(self.path) as zf:
+            for name in names:
+                yield decode_layer(zf.read(name), name)
+
+
+def _fast_gray(data: bytes) -> np.ndarray | None:
+    """Decode an 8-bit grey, non-interlaced PNG whose rows all use filter 0 (what dlpprep
+    writes) with one inflate and no copy per row; None for anything else (Pillow decodes it)."""
+    if data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR":
+        return None
+    w, h, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", data[16:29])
+    if depth != 8 or colour != 0 or interlace != 0:
+        return None
+    pos, idat = 8, []
+    while pos + 8 <= len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        if kind == b"IDAT":
+            idat.append(data[pos + 8 : pos + 8 + length])
+        elif kind == b"IEND":
+            break
+        pos += 12 + length
+    try:
+        raw = _inflate(b"".join(idat))
+    except Exception:  # noqa: BLE001 - corrupt stream: let Pillow report it
+        return None
+    if len(raw) != h * (w + 1):
+        return None
+    rows = np.frombuffer(raw, dtype=np.uint8).reshape(h, w + 1)
+    if rows[:, 0].any():
+        return None
+    return rows[:, 1:]
+
+
+def decode_layer(data: bytes, name: str = "layer") -> np.ndarray:
+    """A layer PNG as 8-bit grey (colour images are converted as a printer would show them)."""
+    from PIL import Image, UnidentifiedImageError
+
+    fast = _fast_gray(data)
+    if fast is not None:
+        return fast
+
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            if im.mode != "L":
+                im = im.convert("L")
+            return np.asarray(im, dtype=np.uint8)
+    except (UnidentifiedImageError, OSError) as e:
+        raise ArchiveError(f"layer {name} is not a readable image: {e}") from None
+
+
+def open_archive(path: str | Path) -> Archive:
+    """Read an archive's description (not its layers); the format is found from its content."""
+    p = Path(path)
+    if not p.exists():
+        raise ArchiveError(f"archive not found: {p}", fix="check the path")
+    if p.is_dir():
+        files = {f.name: f for f in p.iterdir() if f.is_file()}
+        if "run.gcode" not in files:
+            raise ArchiveError(f"{p} is a folder without run.gcode",
+                               fix="give a dlpprep PNG folder, a ChiTuBox zip or an SL1 file")
+        return _chitubox(p, "png", files["run.gcode"].read_text("utf-8", "replace"),
+                         set(files), lambda n: (p / n).read_bytes())
+    if not zipfile.is_zipfile(p):
+        raise ArchiveError(f"{p} is not a zip archive or a PNG folder",
+                           fix="give a .zip (ChiTuBox), .sl1 (Prusa) or a PNG folder")
+    with zipfile.ZipFile(p) as zf:
+        names = set(zf.namelist())
+        if "config.ini" in names:
+            return _sl1(p, zf, names)
+        if "run.gcode" in names:
+            gcode = zf.read("run.gcode").decode("utf-8", "replace")
+            return _chitubox(p, "zip", gcode, names, zf.read)
+    raise ArchiveError(f"{p} holds neither run.gcode (ChiTuBox) nor config.ini (SL1)",
+                       fix="give a ChiTuBox zip, an SL1/SL1S file or a PNG folder")
+
+
+def _dlpprep_json(names: set[str], read) -> dict[str, Any] | None:
+    if "dlpprep.json" not in names:
+        return None
+    try:
+        return json.loads(read("dlpprep.json"))
+    except (ValueError, KeyError):
+        return None
+
+
+# ------------------------------------------------------------------------------ ChiTuBox
+
+_M6054 = re.compile(r'M6054\s*"?([^";\s]+)"?')
+_M106 = re.compile(r"M106\s+S(\d+(?:\.\d*)?)")
+_G4 = re.compile(r"G4\s+(?:P(\d+(?:\.\d*)?)|S(\d+(?:\.\d*)?))")
+
+
+def parse_header(gcode: str) -> dict[str, str]:
+    """``;key:value`` lines before the first other line (as strict readers stop there)."""
+    out: dict[str, str] = {}
+    for line in gcode.splitlines():
+        if not line.startswith(";") or ":" not in line:
+            break
+        key, _, value = line[1:].partition(":")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def parse_gcode_layers(gcode: str) -> list[tuple[str, float, float | None]]:
+    """(image, exposure s, z mm) for each image shown: light-on dwell time after each M6054."""
+    layers: list[tuple[str, float, float | None]] = []
+    image: str | None = None
+    light, exposure, z = False, 0.0, None
+    for raw in gcode.splitlines():
+        line = raw.strip()
+        if line.startswith(";currPos:"):
+            try:
+                z = float(line.split(":", 1)[1])
+            except ValueError:
+                pass
+            continue
+        code = line.split(";", 1)[0].strip()
+        if not code:
+            continue
+        m = _M6054.match(code)
+        if m:
+            if image is not None:
+                layers.append((image, exposure, z))
+            image, exposure, light = m.group(1), 0.0, False
+            continue
+        m = _M106.match(code)
+        if m:
+            light = float(m.group(1)) > 0
+            continue
+        m = _G4.match(code)
+        if m and light and image is not None:
+            exposure += float(m.group(1)) / 1000.0 if m.group(1) else float(m.group(2))
+    if image is not None:
+        layers.append((image, exposure, z))
+    return layers
+
+
+def _num(header: dict[str, str], *keys: str, default: float | None = None) -> float | None:
+    for k in keys:
+        v = header.get(k)
+        if v not in (None, ""):
+            try:
+                return float(v)
+            except ValueError:
+                continue
+    return default
+
+
+def _chitubox(path: Path, fmt: str, gcode: str, names: set[str], read) -> Archive:
+    header = parse_header(gcode)
+    notes: list[str] = []
+    shown = parse_gcode_layers(gcode)
+    if shown:
+        layer_names = [s[0] for s in shown]
+        missing = [n for n in layer_names if n not in names]
+        if missing:
+            raise ArchiveError(f"run.gcode shows {missing[0]}, which is not in {path.name}")
+        exposures = [s[1] for s in shown]
+    else:  # header-only archives: 1.png … N.png
+        pngs = sorted((n for n in names if re.fullmatch(r"\d+\.png", n)),
+                      key=lambda n: int(n[:-4]))
+        layer_names = pngs
+        exposures = []
+    if not layer_names:
+        raise ArchiveError(f"{path.name} has no layer images")
+    total = _num(header, "totalLayer")
+    if total is not None and int(total) != len(layer_names):
+        notes.append(f"header totalLayer {int(total)} but {len(layer_names)} layers shown")
+    bottom_n = int(_num(header, "bottomLayerCount", "bottomLayCount", default=0) or 0)
+    normal = _num(header, "normalExposureTime", default=None)
+    bottom = _num(header, "bottomLayerExposureTime", "bottomLayExposureTime", default=normal)
+    if not exposures or not any(exposures):
+        exposures = [
+            (bottom if k < bottom_n else normal) or 0.0 for k in range(len(layer_names))
+        ]
+    if normal is None:
+        normal = exposures[-1]
+    if bottom is None:
+        bottom = exposures[0]
+    first = decode_layer(read(layer_names[0]), layer_names[0])
+    h, w = first.shape
+    rx = int(_num(header, "resolutionX", default=w))
+    ry = int(_num(header, "resolutionY", default=h))
+    if (rx, ry) != (w, h):
+        notes.append(f"header resolution {rx} × {ry} but layer images are {w} × {h}")
+    mx, my = _num(header, "machineX"), _num(header, "machineY")
+    if not mx or not my:
+        raise ArchiveError(f"{path.name}: run.gcode gives no machineX/machineY",
+                           fix="the pixel pitch cannot be known without them")
+    layer_h = _num(header, "layerHeight")
+    zs = [s[2] for s in shown if s[2] is not None]
+    if layer_h is None and len(zs) > 1:
+        layer_h = float(np.median(np.diff(zs)))
+    if not layer_h:
+        raise ArchiveError(f"{path.name}: no layerHeight in run.gcode")
+    mirror = header.get("mirror")
+    return Archive(
+        path=path, format=fmt, layer_names=layer_names, layer_height_mm=layer_h,
+        resolution_px=(w, h), pixel_pitch_um=(mx / rx * 1000.0, my / ry * 1000.0),
+        layer_exposure_s=exposures, bottom_layer_count=bottom_n, bottom_exposure_s=bottom,
+        exposure_s=normal, machine_z_mm=_num(header, "machineZ"),
+        mirror=(mirror == "1", False) if mirror in ("0", "1") else None,
+        machine=header.get("machineType", ""), header=header,
+        dlpprep=_dlpprep_json(names, read), notes=notes,
+    )
+
+
+# ------------------------------------------------------------------------------ SL1
+
+
+def parse_ini(text: str) -> dict[str, str]:
+    """``key = value`` lines without sections (SL1 config.ini and prusaslicer.ini)."""
+    out: dict[str, str] = {}
+    for line in text.splitlines():
+        if not line.strip() or line.lstrip().startswith(("#", ";", "[")) or "=" not in line:
+            continue
+        k, _, v = line.partition("=")
+        out[k.strip()] = v.strip()
+    return out
+
+
+def sl1_exposures(n: int, first: float, normal: float, fade: int) -> list[float]:
+    """SL1 firmware plan: 3 layers at ``first``, ``fade`` layers stepping to ``normal``."""
+    out = []
+    for k in range(n):
+        if k < SL1_FIRST_SLOW_LAYERS:
+            out.append(first)
+        elif k - SL1_FIRST_SLOW_LAYERS < fade:
+            j = k - SL1_FIRST_SLOW_LAYERS
+            out.append(first + (normal - first) * (j + 1) / (fade + 1))
+        else:
+            out.append(normal)
+    return out
+
+
+def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
+    cfg = parse_ini(zf.read("config.ini").decode("utf-8", "replace"))
+    printer = (
+        parse_ini(zf.read("prusaslicer.ini").decode("utf-8", "replace"))
+        if "prusaslicer.ini" in names else {}
+    )
+    notes: list[str] = []
+    prefix = cfg.get("jobDir", "")
+    pat = re.compile(re.escape(prefix) + r"(\d{5})\.png")
+    found = sorted((int(m.group(1)), n) for n in names if (m := pat.fullmatch(n)))
+    if not found:
+        raise ArchiveError(f"{path.name}: no layer images {prefix}00000.png …")
+    layer_names = [n for _, n in found]
+    if [i for i, _ in found] != list(range(len(found))):
+        notes.append("layer image numbers are not consecutive from 00000")
+    try:
+        declared = int(cfg.get("numFast", "0")) + int(cfg.get("numSlow", "0"))
+    except ValueError:
+        declared = -1
+    if declared != len(layer_names):
+        notes.append(f"config.ini declares {declared} layers but {len(layer_names)} are stored")
+    model = cfg.get("printerModel", printer.get("printer_model", ""))
+    disp = {**_SL1_DISPLAYS.get(model, {}), **printer}
+    try:
+        dw, dh = float(disp["display_width"]), float(disp["display_height"])
+        px_x, px_y = int(disp["display_pixels_x"]), int(disp["display_pixels_y"])
+    except (KeyError, ValueError):
+        raise ArchiveError(f"{path.name}: no display size in prusaslicer.ini and unknown "
+                           f"printer model '{model}'") from None
+    portrait = disp.get("display_orientation", "landscape") == "portrait"
+    first = decode_layer(zf.read(layer_names[0]), layer_names[0])
+    h, w = first.shape
+    cols, rows = (px_y, px_x) if portrait else (px_x, px_y)
+    size_c, size_r = (dh, dw) if portrait else (dw, dh)
+    if (w, h) != (cols, rows):
+        notes.append(f"prusaslicer.ini display gives {cols} × {rows} px images, layers are "
+                     f"{w} × {h}")
+    try:
+        exp = float(cfg["expTime"])
+        first_s = float(cfg.get("expTimeFirst", exp))
+        fade = int(float(cfg.get("numFade", "0")))
+        layer_h = float(cfg["layerHeight"])
+    except (KeyError, ValueError) as e:
+        raise ArchiveError(f"{path.name}: config.ini lacks a valid {e}") from None
+    mz = printer.get("max_print_height")
+    return Archive(
+        path=path, format="sl1", layer_names=layer_names, layer_height_mm=layer_h,
+        resolution_px=(w, h), pixel_pitch_um=(size_c / cols * 1000.0, size_r / rows * 1000.0),
+        layer_exposure_s=sl1_exposures(len(layer_names), first_s, exp, fade),
+        bottom_layer_count=min(SL1_FIRST_SLOW_LAYERS, len(layer_names)),
+        bottom_exposure_s=first_s, exposure_s=exp, fade_layers=fade,
+        machine_z_mm=float(mz) if mz else 150.0 if model in _SL1_DISPLAYS else None,
+        mirror=(disp.get("display_mirror_x") == "1", disp.get("display_mirror_y") == "1"),
+        machine=model, header={**cfg, **{f"prusaslicer.{k}": v for k, v in printer.items()}},
+        dlpprep=_dlpprep_json(names, zf.read), notes=notes,
+    )
