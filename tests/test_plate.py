@@ -1,0 +1,142 @@
+"""Build plate end to end: six 5 mm porous cubes at 45° on a shrunk P3 Mini (50 µm pixels)."""
+
+import io
+import subprocess
+import zipfile
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+from scipy import ndimage
+
+from dlpprep.build import resolve
+from dlpprep.job import parse_job
+from dlpprep.slicer import SliceSetup
+
+SMALL = {"projector": {"resolution_px": [500, 400]}, "build": {"area_mm": [25, 20]}}
+
+
+def _job(tmp_path, boundary="prune", supports=True, base=True, copies=6, name="six"):
+    data = {
+        "name": name,
+        "printer": "envisiontec-perfactory-p3-mini-multilens",
+        "printer_overrides": SMALL,
+        "parts": [{"name": "cube", "object": {"box": {"size_mm": [5, 5, 5]}},
+                   "scaffold": {"pore_um": 1400, "strut_um": 400}, "orientation": 45,
+                   "copies": copies}],
+        "supports": {"enabled": supports},
+        "boundary": boundary,
+        "output": {"path": f"{name}.zip"},
+    }
+    if base:
+        data["base"] = {"thickness_mm": 0.5, "margin_mm": 0.5}
+    p = tmp_path / f"{name}.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def _islands_from_archive(path):
+    """Independent check: 8-connected components of layer k with no pixel on layer k−1."""
+    with zipfile.ZipFile(path) as z:
+        n = sum(1 for f in z.namelist() if f[:-4].isdigit())
+        prev, found = None, []
+        for k in range(n):
+            m = np.asarray(Image.open(io.BytesIO(z.read(f"{k + 1}.png")))) > 127
+            if prev is not None:
+                lab, cnt = ndimage.label(m, structure=np.ones((3, 3)))
+                hit = np.unique(lab[m & prev])
+                sizes = np.bincount(lab.ravel(), minlength=cnt + 1)
+                found += [(k, int(sizes[i])) for i in range(1, cnt + 1) if i not in hit]
+            prev = m
+    return found
+
+
+def test_six_cubes_supports_pad_prune_have_no_islands(tmp_path):
+    job = _job(tmp_path)
+    r = subprocess.run(["dlpprep", "build", str(job), "-q", "-j", "2"], cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "islands: none" in r.stderr and "prune removed" in r.stderr
+    found = _islands_from_archive(tmp_path / "six.zip")
+    assert [f for f in found if f[1] >= 3] == []
+
+
+def test_without_supports_keep_reports_classified_islands(tmp_path):
+    job = _job(tmp_path, boundary="keep", supports=False, name="keep")
+    r = subprocess.run(["dlpprep", "build", str(job), "-q", "-j", "2"], cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "boundary-stub:" in r.stderr and "starting on layers" in r.stderr
+    spec, base = parse_job(yaml.safe_load(job.read_text()), tmp_path)
+    plate = resolve(spec, base).setup
+    plate.prepare()
+    stubs = [i for i in plate.islands if i.kind == "boundary-stub"]
+    assert stubs and len(stubs) % 6 == 0 or len(stubs) > 6
+    # the archive sees the same islands the classifier counted
+    found = _islands_from_archive(tmp_path / "keep.zip")
+    assert len(found) == len(plate.islands)
+
+
+def test_eight_copies_placed_inside_without_overlap_every_time(tmp_path):
+    data = yaml.safe_load(_job(tmp_path, copies=8, base=False).read_text())
+    data["printer_overrides"] = {"projector": {"resolution_px": [800, 500]},
+                                 "build": {"area_mm": [40, 25]}}
+    spec, base = parse_job(data, tmp_path)
+    a = resolve(spec, base).setup
+    b = resolve(spec, base).setup
+    boxes = [(p.setup.placement.lo, p.setup.placement.hi) for p in a.parts]
+    assert len(boxes) == 8
+    again = [(p.setup.placement.lo, p.setup.placement.hi) for p in b.parts]
+    assert all(np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1])
+               for x, y in zip(boxes, again, strict=True))
+    for lo, hi in boxes:
+        assert lo[0] >= 0 and lo[1] >= 0 and hi[0] <= 40 and hi[1] <= 25
+    for i in range(8):
+        for j in range(i + 1, 8):
+            (li, hi_), (lj, hj) = boxes[i], boxes[j]
+            assert hi_[0] + 2 <= lj[0] + 1e-9 or hj[0] + 2 <= li[0] + 1e-9 or (
+                hi_[1] + 2 <= lj[1] + 1e-9 or hj[1] + 2 <= li[1] + 1e-9)
+
+
+def test_plate_that_does_not_fit_names_the_parts(tmp_path):
+    job = _job(tmp_path, copies=12, name="many")
+    r = subprocess.run(["dlpprep", "build", str(job)], cwd=tmp_path, capture_output=True,
+                       text=True)
+    assert r.returncode == 2
+    assert "do not fit" in r.stderr and "cube #12" in r.stderr
+    assert not (tmp_path / "many.zip").exists()
+
+
+def test_single_object_jobs_keep_the_single_part_path(tmp_path):
+    spec, base = parse_job({"name": "one", "printer": "envisiontec-perfactory-p3-mini-multilens",
+                            "object": {"box": {"size_mm": [2, 2, 2]}}}, tmp_path)
+    assert isinstance(resolve(spec, base).setup, SliceSetup)
+
+
+@pytest.mark.parametrize("extra,msg", [
+    ({"object": {"box": {"size_mm": [1, 1, 1]}}}, "exactly one of object"),
+    ({"orientation": 45}, "inside each part"),
+    ({"supports": {"tip_diameter_mm": 1.0}}, "tip_diameter_mm"),
+])
+def test_bad_plate_jobs_are_clear_errors(tmp_path, extra, msg):
+    data = yaml.safe_load(_job(tmp_path).read_text())
+    data.update(extra)
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(data))
+    r = subprocess.run(["dlpprep", "build", str(p)], cwd=tmp_path, capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr
+
+
+def test_skin_closes_downward_walls(tmp_path):
+    """Skin closes the downward-facing walls: far fewer stubs than keep (those left start at
+    the vertical walls, which skin leaves open by design)."""
+    counts = {}
+    for mode in ("keep", "skin"):
+        data = yaml.safe_load(_job(tmp_path, boundary=mode, copies=1, supports=False).read_text())
+        spec, base = parse_job(data, tmp_path)
+        plate = resolve(spec, base).setup
+        plate.prepare()
+        counts[mode] = len([i for i in plate.islands if i.kind == "boundary-stub"])
+    assert counts["skin"] < counts["keep"] / 2
