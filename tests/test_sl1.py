@@ -1,0 +1,156 @@
+"""SL1/SL1S archives: dlpprep's against PrusaSlicer 2.5's for the same 10 × 20 mm box."""
+
+from __future__ import annotations
+
+import io
+import re
+import shutil
+import struct
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from dlpprep.export.sl1 import CONFIG_KEYS
+from dlpprep.inspect import open_archive
+from dlpprep.inspect.readers import parse_ini, sl1_exposures
+from tests.conftest import run_cli
+
+PRUSA_INI = Path("/usr/share/PrusaSlicer/profiles/PrusaResearch.ini")
+needs_prusa = pytest.mark.skipif(
+    shutil.which("prusa-slicer") is None or not PRUSA_INI.exists(),
+    reason="prusa-slicer (Debian package prusa-slicer) is not installed",
+)
+
+
+def _sections(path: Path) -> dict[str, dict[str, str]]:
+    secs: dict[str, dict[str, str]] = {}
+    cur = None
+    for line in path.read_text(encoding="utf-8").splitlines():
+        m = re.match(r"^\[(.+)\]$", line)
+        if m:
+            cur = secs.setdefault(m.group(1), {})
+        elif cur is not None and "=" in line and not line.lstrip().startswith("#"):
+            k, _, v = line.partition("=")
+            cur[k.strip()] = v.strip()
+    return secs
+
+
+def _resolve(secs, kind: str, name: str) -> dict[str, str]:
+    own = secs[f"{kind}:{name}"]
+    out: dict[str, str] = {}
+    for parent in filter(None, (p.strip().strip('"') for p in own.get("inherits", "").split(";"))):
+        out.update(_resolve(secs, kind, parent))
+    out.update({k: v for k, v in own.items() if k != "inherits"})
+    return out
+
+
+def _sl1s_config(path: Path) -> None:
+    """PrusaResearch.ini's SL1S SPEED printer, 0.05 Normal print, Orange Tough material,
+    flattened; no supports, pad or elephant-foot compensation (a bare box)."""
+    secs = _sections(PRUSA_INI)
+    cfg = {
+        **_resolve(secs, "printer", "Original Prusa SL1S SPEED"),
+        **_resolve(secs, "sla_print", "0.05 Normal @SL1S"),
+        **_resolve(secs, "sla_material", "Prusa Orange Tough @0.05 SL1S"),
+    }
+    for k in ("compatible_printers_condition", "compatible_prints_condition", "printer_notes",
+              "renamed_from", "compatible_printers"):
+        cfg.pop(k, None)
+    cfg.update(supports_enable="0", pad_enable="0", elefant_foot_compensation="0")
+    path.write_text("".join(f"{k} = {v}\n" for k, v in cfg.items()), encoding="utf-8")
+
+
+def _box_stl(path: Path, sx: float, sy: float, sz: float) -> None:
+    v = np.array([[x, y, z] for z in (0, sz) for y in (0, sy) for x in (0, sx)], float)
+    faces = [(0, 2, 1), (1, 2, 3), (4, 5, 6), (5, 7, 6), (0, 1, 4), (1, 5, 4), (2, 6, 3),
+             (3, 6, 7), (0, 4, 2), (2, 4, 6), (1, 3, 5), (3, 7, 5)]
+    out = bytearray(b"\0" * 80 + struct.pack("<I", len(faces)))
+    for a, b, c in faces:
+        n = np.cross(v[b] - v[a], v[c] - v[a])
+        out += struct.pack("<12fH", *(n / np.linalg.norm(n)), *v[a], *v[b], *v[c], 0)
+    path.write_bytes(bytes(out))
+
+
+def _footprint(png: bytes) -> tuple[str, tuple[int, int], tuple[int, int, int, int]]:
+    im = Image.open(io.BytesIO(png))
+    a = np.asarray(im.convert("L")) > 127
+    rows, cols = np.flatnonzero(a.any(axis=1)), np.flatnonzero(a.any(axis=0))
+    return im.mode, im.size, (rows[0], rows[-1], cols[0], cols[-1])
+
+
+def _layers(z: zipfile.ZipFile) -> list[str]:
+    job = parse_ini(z.read("config.ini").decode())["jobDir"]
+    return sorted(n for n in z.namelist() if re.fullmatch(re.escape(job) + r"\d{5}\.png", n))
+
+
+def _dlpprep_box(tmp_path: Path, write_job, center=None) -> Path:
+    # PrusaSlicer bed (X, Y) is dlpprep's build (Y, 128 - X): the same box turned by 90°
+    job = {"name": "box", "printer": "prusa-sl1s", "object": {"box": {"size_mm": [10, 20, 1]}},
+           "orientation": {"rz": 90}, "layer_um": 50}
+    if center is not None:
+        job["position_mm"] = [center[1], 128 - center[0]]
+    out = tmp_path / "dlpprep.sl1"
+    run_cli("build", write_job(job), "--format", "sl1", "-o", out, "-q", check=True)
+    return out
+
+
+@needs_prusa
+@pytest.mark.parametrize("center", [None, (40.0, 30.0)], ids=["centred", "off-centre"])
+def test_sl1s_box_matches_prusaslicer(tmp_path, write_job, center):
+    ini, stl, ref = tmp_path / "sl1s.ini", tmp_path / "box.stl", tmp_path / "ref.sl1"
+    _sl1s_config(ini)
+    _box_stl(stl, 10, 20, 1)
+    cmd = ["prusa-slicer", "--export-sla", "--load", str(ini), "--output", str(ref), str(stl)]
+    if center is not None:
+        cmd[2:2] = ["--center", f"{center[0]},{center[1]}"]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    ours = _dlpprep_box(tmp_path, write_job, center)
+    with zipfile.ZipFile(ref) as zr, zipfile.ZipFile(ours) as zo:
+        cr = parse_ini(zr.read("config.ini").decode())
+        co = parse_ini(zo.read("config.ini").decode())
+        assert set(co) == set(cr) == set(CONFIG_KEYS)
+        assert co["numFast"] == cr["numFast"] == "20" and co["numSlow"] == "0"
+        lr, lo = _layers(zr), _layers(zo)
+        assert len(lr) == len(lo) == 20
+        pr = parse_ini(zr.read("prusaslicer.ini").decode())
+        po = parse_ini(zo.read("prusaslicer.ini").decode())
+        assert set(po) <= set(pr)
+        for k in ("display_width", "display_height", "display_pixels_x", "display_pixels_y",
+                  "display_orientation", "display_mirror_x", "display_mirror_y",
+                  "printer_technology", "printer_model"):
+            assert float(po[k]) == float(pr[k]) if k.startswith("display_w") or k.startswith(
+                "display_h") else po[k] == pr[k], k
+        for k in (0, 10, 19):
+            mode_r, size_r, box_r = _footprint(zr.read(lr[k]))
+            mode_o, size_o, box_o = _footprint(zo.read(lo[k]))
+            assert mode_o == mode_r == "L"
+            assert size_o == size_r == (1620, 2560)
+            assert max(abs(a - b) for a, b in zip(box_o, box_r, strict=True)) <= 1, (box_o, box_r)
+
+
+def test_sl1_layout_and_reader(tmp_path, write_job, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    out = _dlpprep_box(tmp_path, write_job)
+    with zipfile.ZipFile(out) as z:
+        names = z.namelist()
+        cfg = parse_ini(z.read("config.ini").decode())
+        assert not z.read("config.ini").startswith(b"[")
+        assert list(cfg) == sorted(cfg)
+        assert cfg["fileCreationTimestamp"] == "2023-11-14 at 22:13:20 UTC"
+        assert cfg["jobDir"] == "box" and "box00000.png" in names and "box00019.png" in names
+        for t in ("thumbnail/thumbnail400x400.png", "thumbnail/thumbnail800x480.png"):
+            im = Image.open(io.BytesIO(z.read(t)))
+            assert im.size == tuple(int(v) for v in t[19:-4].split("x"))
+    again = tmp_path / "again.sl1"
+    out.rename(again)
+    _dlpprep_box(tmp_path, write_job)
+    assert again.read_bytes() == out.read_bytes()  # reproducible with SOURCE_DATE_EPOCH
+    a = open_archive(out)
+    assert a.format == "sl1" and a.layer_count == 20 and a.resolution_px == (1620, 2560)
+    assert a.pixel_pitch_um == pytest.approx((50.0, 50.0))
+    assert a.layer_exposure_s == sl1_exposures(20, 25.0, 2.0, 10)
+    assert a.layer_exposure_s[:4] == pytest.approx([25, 25, 25, 25 - 23 / 11])
