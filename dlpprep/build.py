@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from dlpprep.design import design_scaffold
 from dlpprep.design.architecture import Design
+from dlpprep.design.grading import make_grade, solve_scaffold
 from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
 from dlpprep.errors import JobError
 from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord
@@ -64,6 +64,8 @@ class ResolvedJob:
             "pixel_window": list(make_slicer(self.setup).window),
             "antialias": self.setup.antialias,
             **({"plate": self.setup.info()} if hasattr(self.setup, "info") else {}),
+            **({"grade": self.setup.grade.to_dict(self.design)}
+               if getattr(self.setup, "grade", None) is not None else {}),
         }
 
 
@@ -100,8 +102,7 @@ def resolve(
         return _finish_resolve(spec, base_dir, printer, resin, design, plate, output, fmt)
     design = None
     if spec.scaffold is not None:
-        sc = spec.scaffold
-        design = design_scaffold(sc.type, sc.pore_um, sc.strut_um, sc.porosity, sc.method)
+        design = solve_scaffold(spec.scaffold)
     shape = shape_from_spec(spec, base_dir)
     rotation = orientation_matrix(
         spec.orientation if isinstance(spec.orientation, str) else spec.orientation.model_dump()
@@ -125,6 +126,11 @@ def resolve(
         antialias=spec.slicing.antialias,
         supersample=spec.slicing.supersample,
     )
+    if sc is not None and sc.grade is not None:  # C varies in space, N fixed by the design
+        p_lo, p_hi = shape.bounds(np.eye(3))
+        g = sc.grade
+        setup.grade = make_grade(design, g.quantity, g.values, g.along, g.from_surface_mm,
+                                 p_lo, p_hi)
     return _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt)
 
 

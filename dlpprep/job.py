@@ -78,6 +78,31 @@ class ObjectSpec(_Strict):
         return next(k for k in SHAPE_KINDS if getattr(self, k))
 
 
+class GradeSpec(_Strict):
+    """Porosity or pore size varying linearly along a part axis or inward from the surface."""
+
+    porosity: tuple[float, float] | None = None
+    pore_um: tuple[float, float] | None = None
+    along: Literal["x", "y", "z"] | None = None
+    from_surface_mm: float | None = Field(default=None, gt=0)
+
+    @model_validator(mode="after")
+    def _one_each(self) -> GradeSpec:
+        if (self.porosity is None) == (self.pore_um is None):
+            raise ValueError("give exactly one of porosity: [from, to] or pore_um: [from, to]")
+        if (self.along is None) == (self.from_surface_mm is None):
+            raise ValueError("give exactly one of along: x|y|z or from_surface_mm: depth")
+        return self
+
+    @property
+    def quantity(self) -> str:
+        return "porosity" if self.porosity is not None else "pore_um"
+
+    @property
+    def values(self) -> tuple[float, float]:
+        return self.porosity if self.porosity is not None else self.pore_um  # type: ignore
+
+
 class ScaffoldSpec(_Strict):
     type: str = "gyroid"
     pore_um: float | None = None
@@ -88,6 +113,11 @@ class ScaffoldSpec(_Strict):
         default="part", description="lattice fixed to the part (rotates with it) or the printer"
     )
     origin_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    pore_definition: Literal["diagonal", "inscribed_sphere"] = Field(
+        default="diagonal",
+        description="pore_um as the [111] chord (the paper's) or the largest inscribed sphere",
+    )
+    grade: GradeSpec | None = None
     skin_um: float = Field(
         default=0.0, ge=0, description="solid shell of this thickness under the object's surface"
     )

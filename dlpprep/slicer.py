@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -97,6 +97,7 @@ class SliceSetup:
     supersample: int = 4
     skin_mm: float = 0.0  # solid shell under the object's surface (dlpprep.design.skin)
     skin_faces: tuple[str, ...] = ("top", "bottom", "sides")
+    grade: Any = None  # dlpprep.design.grading.Grade: C varying in space, N fixed
     extra: dict = field(default_factory=dict)
 
     @property
@@ -133,7 +134,8 @@ class Slicer:
     # -------------------------------------------------------------------- fields on the window
 
     def lattice_value(self, z: float, xs: np.ndarray, ys: np.ndarray, derivatives: bool = False):
-        """``g − C`` of the design on the grid (and its x/y derivatives, per mm)."""
+        """``g − C`` (network) or ``|g| − t`` (sheet) of the design on the grid, negative in the
+        solid (and its x/y derivatives, per mm); C varies in space for a graded design."""
         s = self.setup
         d = s.design
         assert d is not None
@@ -147,11 +149,29 @@ class Slicer:
             d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=derivatives
         )
         g = sep.value()
-        g -= np.float32(d.level_constant)
+        level = np.float32(d.level_constant) if s.grade is None else self._graded_level(z, xs, ys)
+        sheet = d.field_form == "sheet"  # |g| − t: a wall around the zero surface
+        if sheet:
+            sign = np.sign(g) if derivatives else None
+            np.abs(g, out=g)
+        g -= level
         if derivatives:
             gx, gy = sep.grad_xy()
+            if sheet:
+                gx *= sign
+                gy *= sign
             return g, gx, gy
         return g
+
+    def _graded_level(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """Level constant of a graded design on the grid: (1, 1) per layer, else (H, W)-ish."""
+        s, gr = self.setup, self.setup.grade
+        if gr.axis is not None:
+            a, b, c = s.placement.layer_affine(z)
+            t = gr.fraction_along(_affine_grid(a[gr.axis], b[gr.axis], c[gr.axis], xs, ys))
+        else:
+            t = gr.fraction_depth(s.shape.layer_sdf(s.placement, z, xs, ys))
+        return gr.level_at_fraction(t).astype(np.float32)
 
     def object_inside(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """Boolean inside-the-object mask on the grid (a mesh fills its section directly)."""

@@ -8,10 +8,11 @@ of three" for it and checks a third value when one is given.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Literal, Protocol
 
 from dlpprep.design import gyroid as gy
+from dlpprep.design.calibration import numeric_calibrations
 from dlpprep.design.tpms import GYROID, TrigPolynomial
 from dlpprep.errors import DesignError
 
@@ -41,6 +42,14 @@ class GyroidCalibration:
 
     poly = GYROID
     methods = ("exact", "paper")
+    form = "network"
+    level_range = (-gy.C_MAX, gy.C_MAX)
+
+    def valid_level(self, c: float) -> bool:
+        return -gy.C_MAX < c < gy.C_MAX
+
+    def porosity_range(self) -> tuple[float, float]:
+        return POROSITY_RANGE
 
     def level_from_sizes(self, pore_mm: float, strut_mm: float, method: str) -> float:
         if method == "paper":
@@ -73,11 +82,19 @@ class GyroidCalibration:
 
 
 ARCHITECTURES: dict[str, Calibration] = {"gyroid": GyroidCalibration()}
+# Schwarz P, D, I-WP, Neovius networks and every sheet variant, calibrated by measurement
+ARCHITECTURES.update(numeric_calibrations())
+
+
+def field_form(type: str) -> str:
+    """``network`` (solid where g − C < 0) or ``sheet`` (solid where |g| − t < 0)."""
+    return getattr(ARCHITECTURES[type], "form", "network")
 
 
 @dataclass(frozen=True)
 class Design:
-    """A solved scaffold design. Solid where ``g(p) < level_constant`` (network types)."""
+    """A solved scaffold design. Solid where ``g(p) < level_constant`` (network types) or
+    ``|g(p)| < level_constant`` (sheet types, the level is the half-thickness t)."""
 
     type: str
     method: str
@@ -86,6 +103,7 @@ class Design:
     porosity: float
     pore_um: float
     strut_um: float
+    pore_sphere_um: float | None = None  # largest inscribed sphere, when asked in that sense
 
     @property
     def cell_size_mm(self) -> float:
@@ -94,6 +112,11 @@ class Design:
     @property
     def poly(self) -> TrigPolynomial:
         return ARCHITECTURES[self.type].poly
+
+    @property
+    def field_form(self) -> str:
+        """How the slicer turns g into the field: ``network`` g − C, ``sheet`` |g| − t."""
+        return field_form(self.type)
 
     def to_dict(self) -> dict[str, float | str]:
         d: dict[str, float | str] = asdict(self)
@@ -110,12 +133,23 @@ def design_scaffold(
     porosity: float | None = None,
     method: str = "exact",
     field_prefix: str = "scaffold",
+    pore_definition: str = "diagonal",
 ) -> Design:
     """Solve a design from any two of pore size, strut size (µm) and porosity (fraction).
 
     With all three, the porosity implied by pore and strut must agree within
     ``POROSITY_TOLERANCE``. Raises :class:`DesignError` with the field and the fix.
+    ``pore_definition="inscribed_sphere"`` reads ``pore_um`` as the diameter of the largest
+    sphere that fits the pore and converts it to the [111] chord the calibrations use, through
+    the measured ratio sphere/chord as a function of the level (:mod:`dlpprep.design.spheres`);
+    the design is solved by fixed-point iteration on that ratio.
     """
+    if pore_definition == "inscribed_sphere" and pore_um is not None:
+        return _design_sphere_pore(type, pore_um, strut_um, porosity, method, field_prefix)
+    if pore_definition not in ("diagonal", "inscribed_sphere"):
+        raise DesignError(f"unknown pore definition '{pore_definition}'",
+                          field=f"{field_prefix}.pore_definition",
+                          fix="use diagonal or inscribed_sphere")
     if type not in ARCHITECTURES:
         raise DesignError(
             f"unknown scaffold type '{type}'",
@@ -149,7 +183,7 @@ def design_scaffold(
 
     if pore_um is not None and strut_um is not None:
         c = cal.level_from_sizes(pore_um / 1000.0, strut_um / 1000.0, method)
-        _check_level(c, field_prefix, pore_um / strut_um)
+        _check_level(c, field_prefix, pore_um / strut_um, cal)
         n = cal.n_from_pore(c, pore_um / 1000.0, method)
         implied = cal.porosity(c, method)
         if porosity is not None and abs(implied - porosity) > POROSITY_TOLERANCE:
@@ -163,7 +197,7 @@ def design_scaffold(
     else:
         assert porosity is not None
         c = cal.level_from_porosity(porosity, method)
-        _check_level(c, field_prefix)
+        _check_level(c, field_prefix, None, cal)
         if pore_um is not None:
             n = cal.n_from_pore(c, pore_um / 1000.0, method)
         else:
@@ -189,11 +223,46 @@ def design_scaffold(
     )
 
 
-def _check_level(c: float, field_prefix: str, ratio: float | None = None) -> None:
-    if not -gy.C_MAX < c < gy.C_MAX or math.isnan(c):
+def _check_level(
+    c: float, field_prefix: str, ratio: float | None = None, cal: Calibration | None = None
+) -> None:
+    valid = getattr(cal, "valid_level", None)
+    ok = valid(c) if valid is not None else -gy.C_MAX < c < gy.C_MAX
+    if not ok or math.isnan(c):
         what = f"pore/strut ratio {ratio:.3g}" if ratio is not None else "this porosity"
+        lo, hi = getattr(cal, "level_range", (-gy.C_MAX, gy.C_MAX))
+        p_lo, p_hi = cal.porosity_range() if hasattr(cal, "porosity_range") else POROSITY_RANGE
+        if math.isnan(c):
+            msg = f"{what} is not achievable with this architecture"
+        else:
+            msg = f"{what} needs level constant {c:.3f}, outside {lo:.3g} < C < {hi:.3g}"
         raise DesignError(
-            f"{what} needs level constant C = {c:.3f}, outside |C| < {gy.C_MAX}",
+            msg,
             field=field_prefix,
-            fix="choose sizes or a porosity within the achievable range (porosity 0.02–0.98)",
+            fix=f"choose sizes or a porosity within the achievable range (porosity "
+            f"{p_lo:.2f}–{p_hi:.2f})",
         )
+
+
+def _design_sphere_pore(type, pore_sphere_um, strut_um, porosity, method, field_prefix) -> Design:
+    """Solve with the pore as an inscribed-sphere diameter: iterate chord = sphere / ratio(C)."""
+    from dlpprep.design.spheres import pore_sphere_ratio
+
+    try:
+        ratio_at = pore_sphere_ratio(type)
+    except KeyError:
+        raise DesignError(
+            f"pore_definition inscribed_sphere is not tabulated for {type}",
+            field=f"{field_prefix}.pore_definition", fix="use pore_definition: diagonal",
+        ) from None
+    ratio = 1.0
+    d = None
+    for _ in range(60):
+        d = design_scaffold(type, pore_sphere_um / ratio, strut_um, porosity, method,
+                            field_prefix)
+        new = float(ratio_at(d.level_constant))
+        if abs(new - ratio) < 1e-12:
+            break
+        ratio = new
+    assert d is not None
+    return replace(d, pore_sphere_um=d.pore_um * float(ratio_at(d.level_constant)))

@@ -1,0 +1,139 @@
+"""Graded scaffolds: the level constant varies in space, the period N stays fixed.
+
+A grade asks for porosity (or pore size) going linearly from ``v0`` to ``v1`` either along an
+axis of the part (from its low to its high extent on that axis) or from the object's surface
+inward (``v0`` at the surface, ``v1`` at depth ≥ ``from_surface_mm``, e.g. cortical → cancellous
+bone). The base design is solved at the grade's midpoint value with the other quantity the user
+gave (pore or strut), which fixes N; at each point C is then the level at which this
+architecture reaches the local value at that N, read from a monotone table (linear interpolation
+on 1024 levels, |ΔC| < 1e-4). Along z of an upright part C is one number per layer; otherwise
+it is an array over the layer (np.interp per pixel).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dlpprep.design.architecture import ARCHITECTURES, Design
+from dlpprep.errors import DesignError
+
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class Grade:
+    """A resolved grade: where along it a point is (t ∈ [0, 1]) and the level there."""
+
+    quantity: str  # "porosity" | "pore_um"
+    values: tuple[float, float]
+    axis: int | None  # part axis for a linear grade
+    span_mm: tuple[float, float] | None  # part extent along that axis
+    depth_mm: float | None  # radial grade: full value v1 at this depth under the surface
+    _q: np.ndarray = field(repr=False, compare=False)  # quantity, ascending
+    _c: np.ndarray = field(repr=False, compare=False)  # level at each quantity
+
+    def level_at_fraction(self, t: np.ndarray | float) -> np.ndarray:
+        v0, v1 = self.values
+        return np.interp(v0 + np.asarray(t, dtype=np.float64) * (v1 - v0), self._q, self._c)
+
+    def fraction_along(self, p: np.ndarray) -> np.ndarray:
+        lo, hi = self.span_mm  # type: ignore[misc]
+        return np.clip((np.asarray(p) - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
+
+    def fraction_depth(self, sdf: np.ndarray) -> np.ndarray:
+        return np.clip(-np.asarray(sdf) / self.depth_mm, 0.0, 1.0)
+
+    def to_dict(self, design: Design) -> dict:
+        """The levels and sizes at both ends of the grade (for the summary and dlpprep.json)."""
+        cal = ARCHITECTURES[design.type]
+        ends = []
+        for t in (0.0, 1.0):
+            c = float(self.level_at_fraction(t))
+            pore, strut = cal.sizes(c, design.period_coefficient_per_mm, design.method)
+            ends.append({"level_constant": c, "porosity": float(cal.porosity(c, design.method)),
+                         "pore_um": pore * 1000.0, "strut_um": strut * 1000.0})
+        out = {"quantity": self.quantity, "values": list(self.values), "ends": ends}
+        if self.axis is not None:
+            out["along"] = "xyz"[self.axis]
+            out["span_mm"] = list(self.span_mm)  # type: ignore[arg-type]
+        else:
+            out["from_surface_mm"] = self.depth_mm
+        return out
+
+
+def level_table(design: Design, quantity: str, points: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """(quantity ascending, level) over the architecture's usable level range at the design's N."""
+    cal = ARCHITECTURES[design.type]
+    lo, hi = getattr(cal, "level_range", (-1.5, 1.5))
+    eps = 1e-6 * (hi - lo)
+    levels = np.linspace(lo + eps, hi - eps, points)
+    if quantity == "porosity":
+        q = np.array([cal.porosity(c, design.method) for c in levels])
+    else:
+        n = design.period_coefficient_per_mm
+        q = np.array([cal.sizes(c, n, design.method)[0] * 1000.0 for c in levels])
+    order = np.argsort(q)
+    q, levels = q[order], levels[order]
+    if not np.all(np.diff(q) > 0):
+        raise DesignError(f"{quantity} is not monotone in the level for {design.type}",
+                          field="scaffold.grade")
+    return q, levels
+
+
+def make_grade(
+    design: Design,
+    quantity: str,
+    values: tuple[float, float],
+    along: str | None,
+    from_surface_mm: float | None,
+    part_lo: np.ndarray,
+    part_hi: np.ndarray,
+) -> Grade:
+    """Resolve a grade for a solved design; raises DesignError when an end is unreachable."""
+    q, c = level_table(design, quantity)
+    for v in values:
+        if not q[0] <= v <= q[-1]:
+            unit = "" if quantity == "porosity" else " µm"
+            raise DesignError(
+                f"{quantity} {v:g}{unit} is not reachable at this cell size "
+                f"({q[0]:.3g}–{q[-1]:.3g}{unit})",
+                field=f"scaffold.grade.{quantity}",
+                fix="narrow the grade or change the pore/strut that fixes the cell size",
+            )
+    if along is not None:
+        k = AXES[along]
+        return Grade(quantity, tuple(values), k, (float(part_lo[k]), float(part_hi[k])), None,
+                     q, c)
+    return Grade(quantity, tuple(values), None, None, float(from_surface_mm), q, c)
+
+
+def solve_scaffold(sc, field_prefix: str = "scaffold") -> Design:
+    """The design of a job's scaffold section (a ``ScaffoldSpec``), graded or not.
+
+    For a grade, the design is solved at the grade's midpoint value with the pore or strut the
+    user gave (which fixes N); giving porosity as well is an error (the grade sets it).
+    """
+    from dlpprep.design.architecture import design_scaffold
+
+    pore_def = getattr(sc, "pore_definition", "diagonal")
+    if sc.grade is None:
+        return design_scaffold(sc.type, sc.pore_um, sc.strut_um, sc.porosity, sc.method,
+                               field_prefix, pore_definition=pore_def)
+    g = sc.grade
+    mid = 0.5 * (g.values[0] + g.values[1])
+    if g.quantity == "porosity":
+        if sc.porosity is not None or (sc.pore_um is None) == (sc.strut_um is None):
+            raise DesignError(
+                "a porosity grade needs exactly one of pore_um or strut_um (it fixes the cell)",
+                field=f"{field_prefix}.grade", fix="remove porosity and give pore_um or strut_um",
+            )
+        return design_scaffold(sc.type, sc.pore_um, sc.strut_um, mid, sc.method, field_prefix,
+                               pore_definition=pore_def)
+    if sc.pore_um is not None or (sc.porosity is None) == (sc.strut_um is None):
+        raise DesignError(
+            "a pore grade needs exactly one of strut_um or porosity (with the midpoint pore it "
+            "fixes the cell)", field=f"{field_prefix}.grade", fix="remove pore_um",
+        )
+    return design_scaffold(sc.type, mid, sc.strut_um, sc.porosity, sc.method, field_prefix)
