@@ -80,10 +80,30 @@ def load_trimesh(path: Path, units: str = "mm", scale: float = 1.0, field_: str 
             f"mesh {path.name} is not closed: {what} after repair", field=f"{field_}.path",
             fix="close the holes in a mesh editor (e.g. MeshLab: Fill Holes) and export again",
         )
-    trimesh.repair.fix_normals(m)
-    if m.volume < 0:  # fix_normals leaves some inside-out shells; volume sign decides
-        m.invert()
+    if not m.is_winding_consistent or m.volume < 0:
+        trimesh.repair.fix_normals(m)
     return m
+
+
+def even_odd_volume(m) -> float:
+    """Volume enclosed by a closed mesh under the even-odd rule (what the slicer fills).
+
+    Shells nested inside an odd number of others are cavities, whatever their normals say
+    (trimesh's ``fix_normals`` turns every shell outward, cavities included).
+    """
+    bodies = m.split(only_watertight=False)
+    if len(bodies) <= 1:
+        return float(abs(m.volume))
+    total = 0.0
+    for i, body in enumerate(bodies):
+        x, y, z = body.vertices[0]
+        depth = sum(
+            bool(scanline_fill(plane_segments(other.triangles, z), np.array([x]),
+                               np.array([y]))[0, 0])
+            for j, other in enumerate(bodies) if j != i
+        )
+        total += (-1.0) ** depth * abs(body.volume)
+    return float(total)
 
 
 @dataclass
@@ -159,24 +179,7 @@ class MeshShape:
             b -= 1
         if b < 0 or b >= len(p.starts) - 1:
             return np.zeros((0, 2, 2))
-        cand = p.tri[p.order[p.starts[b] : p.starts[b + 1]]]
-        above = cand[:, :, 2] >= z
-        n_above = above.sum(axis=1)
-        t = cand[(n_above == 1) | (n_above == 2)]
-        if len(t) == 0:
-            return np.zeros((0, 2, 2))
-        up = t[:, :, 2] >= z
-        # edges (0,1), (1,2), (2,0); crossing where the ends are on opposite sides
-        a_idx = np.array([0, 1, 2])
-        b_idx = np.array([1, 2, 0])
-        pa, pb = t[:, a_idx], t[:, b_idx]
-        cross = up[:, a_idx] != up[:, b_idx]
-        lo = np.where(up[:, a_idx][..., None], pb, pa)  # the lower end of each edge
-        hi = np.where(up[:, a_idx][..., None], pa, pb)
-        lo, hi = lo[cross], hi[cross]  # row-major: two crossing edges per triangle, in order
-        f = (z - lo[:, 2]) / (hi[:, 2] - lo[:, 2])
-        pts = lo[:, :2] + f[:, None] * (hi[:, :2] - lo[:, :2])
-        return pts.reshape(-1, 2, 2)
+        return plane_segments(p.tri[p.order[p.starts[b] : p.starts[b + 1]]], z)
 
     def layer_inside(
         self, placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray
@@ -199,6 +202,28 @@ class MeshShape:
         anti-aliasing; supersampling is the sub-pixel reference for meshes)."""
         inside = self.layer_inside(placement, z, xs, ys)
         return signed_distance_2d(inside, _step(ys), _step(xs))
+
+
+
+def plane_segments(cand: np.ndarray, z: float) -> np.ndarray:
+    """(S, 2, 2) segments where triangles ``cand`` (F, 3, 3) cross the plane at height z."""
+    above = cand[:, :, 2] >= z
+    n_above = above.sum(axis=1)
+    t = cand[(n_above == 1) | (n_above == 2)]
+    if len(t) == 0:
+        return np.zeros((0, 2, 2))
+    up = t[:, :, 2] >= z
+    # edges (0,1), (1,2), (2,0); crossing where the ends are on opposite sides
+    a_idx = np.array([0, 1, 2])
+    b_idx = np.array([1, 2, 0])
+    pa, pb = t[:, a_idx], t[:, b_idx]
+    cross = up[:, a_idx] != up[:, b_idx]
+    lo = np.where(up[:, a_idx][..., None], pb, pa)  # the lower end of each edge
+    hi = np.where(up[:, a_idx][..., None], pa, pb)
+    lo, hi = lo[cross], hi[cross]  # row-major: two crossing edges per triangle, in order
+    f = (z - lo[:, 2]) / (hi[:, 2] - lo[:, 2])
+    pts = lo[:, :2] + f[:, None] * (hi[:, :2] - lo[:, :2])
+    return pts.reshape(-1, 2, 2)
 
 
 def _step(v: np.ndarray) -> float:
@@ -274,7 +299,7 @@ def load_mesh_shape(mesh_spec: Any, base_dir: Path) -> MeshShape:
     return MeshShape(
         vertices=np.ascontiguousarray(m.vertices - centre, dtype=np.float64),
         faces=np.ascontiguousarray(m.faces, dtype=np.int64),
-        volume_mm3=float(abs(m.volume)),
+        volume_mm3=even_odd_volume(m),
         source=path.name,
         offset_mm=tuple(float(c) for c in centre),
     )

@@ -96,13 +96,15 @@ class SkinField:
         return m
 
     def _face_set(self, j: int) -> np.ndarray | None:
-        """Outside samples of layer j that bound an inside sample across a chosen face."""
+        """Outside samples of layer j that bound an inside sample across a chosen face, on the
+        layer padded by one sample (beyond the grid is outside, so it can hold side faces)."""
         own = self.inside(j)
+        own = None if own is None else np.pad(own, 1)
         parts = []
         if "top" in self.faces and (below := self.inside(j - 1)) is not None:
-            parts.append(below)
+            parts.append(np.pad(below, 1))
         if "bottom" in self.faces and (above := self.inside(j + 1)) is not None:
-            parts.append(above)
+            parts.append(np.pad(above, 1))
         if "sides" in self.faces and own is not None:
             parts.append(ndimage.binary_dilation(own))  # 4-neighbours, same layer
         if not parts:
@@ -133,7 +135,7 @@ class SkinField:
                 res = None
             else:
                 d = ndimage.distance_transform_edt(~f, sampling=(self.dy, self.dx))
-                res = (0, 0, np.square(d).astype(np.float32))
+                res = (0, 0, np.square(d[1:-1, 1:-1]).astype(np.float32))
         self._dist[j] = res
         if len(self._dist) > self._cap:
             self._dist.popitem(last=False)
@@ -141,13 +143,16 @@ class SkinField:
 
     # ------------------------------------------------------------------ per layer
 
-    def squared_distance(self, k: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """(inside mask, d3² over the mask's bounding box window-wide) of layer k; d3² is
-        capped just above ``limit²`` (only "within the skin or not" is needed)."""
+    def squared_distance(
+        self, k: int, cap_mm: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(inside mask, d3²) of layer k, d3² capped at ``cap_mm²`` (default: just above
+        ``limit²``, as only "within the skin or not" is needed) and set to the cap outside the
+        mask's bounding box."""
         ins = self.inside(k)
         if ins is None:
             return None
-        cap = np.float32(self.limit**2 * 1.0001 + 1e-12)
+        cap = np.float32((cap_mm if cap_mm is not None else self.limit * 1.00005) ** 2 + 1e-12)
         best = np.full(ins.shape, cap, dtype=np.float32)
         r0, r1, c0, c1 = _bbox(ins)
         view = best[r0:r1, c0:c1]
@@ -158,7 +163,7 @@ class SkinField:
             return ins, best
         for delta in range(-self.reach, self.reach + 1):
             dz2 = np.float32((delta * self.dz) ** 2)
-            if dz2 > cap:
+            if dz2 > cap or abs(delta) * self.dz > self.limit:
                 continue
             e = self._sq_distance(k + delta)
             if e is None:

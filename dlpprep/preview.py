@@ -1,0 +1,187 @@
+"""``dlpprep preview``: a triangle mesh of the designed part, for looking at in CAD.
+
+The slicer never builds this mesh; the preview is for eyes only. It samples the same design the
+slicer does — the object intersected with the lattice (and the skin) — on a cubic grid of
+``--voxel-um`` in build coordinates (the part as it stands on the platform), then runs marching
+cubes (scikit-image) over slabs of slices so memory stays bounded. The field is
+``max(Φ_object, min((g − C)/N, Φ_skin))`` with Φ in mm (Φ_object exact for implicit objects,
+the in-plane distance transform for meshes), so vertices fall within about a voxel of the
+surface the slicer sees.
+
+The triangle count is estimated first by counting sign changes on the grid edges of a sample of
+slice pairs (a closed triangulated surface has about twice as many triangles as vertices, one
+vertex per crossed edge); above ``--max-triangles`` the command refuses unless ``--force``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import click
+import numpy as np
+
+from dlpprep.errors import DlpprepError, JobError
+
+DEFAULT_MAX_TRIANGLES = 4_000_000  # about 200 MB of binary STL
+FORMATS = {".stl": "stl", ".glb": "glb", ".3mf": "3mf", ".ply": "ply", ".obj": "obj"}
+
+
+class PreviewGrid:
+    """The designed part's field on a cubic grid covering the placed part plus one voxel."""
+
+    def __init__(self, setup, voxel_mm: float):
+        from dlpprep.slicer import Slicer
+
+        self.setup, self.v = setup, float(voxel_mm)
+        pl = setup.placement
+        lo, hi = pl.lo, pl.hi
+        n = np.ceil((hi - lo) / self.v).astype(int)
+        self.xs = lo[0] + (np.arange(-1, n[0] + 1) + 0.5) * self.v
+        self.ys = lo[1] + (np.arange(-1, n[1] + 1) + 0.5) * self.v
+        self.zs = lo[2] + (np.arange(-1, n[2] + 1) + 0.5) * self.v
+        self.slicer = Slicer(setup)
+        self._skin = None
+        if setup.skin_mm > 0 and setup.design is not None:
+            from dlpprep.design.skin import SkinField
+
+            self._skin = SkinField(
+                lambda j: self.slicer.object_inside(self.zs[j], self.xs, self.ys), len(self.zs),
+                self.v, self.v, self.v, setup.skin_mm, setup.skin_faces,
+            )
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return len(self.zs), len(self.ys), len(self.xs)
+
+    def slice(self, k: int) -> np.ndarray:
+        """Φ (mm, < 0 solid) on slice k, float32 (len(ys), len(xs))."""
+        s, z = self.setup, float(self.zs[k])
+        hw = (len(self.ys), len(self.xs))
+        obj = np.broadcast_to(s.shape.layer_sdf(s.placement, z, self.xs, self.ys), hw)
+        obj = obj.astype(np.float32)
+        if s.design is None:
+            return obj
+        lat = self.slicer.lattice_value(z, self.xs, self.ys) / np.float32(
+            s.design.period_coefficient_per_mm
+        )
+        if self._skin is not None:
+            res = self._skin.squared_distance(k, cap_mm=self._skin.limit + 2 * self.v)
+            if res is not None:
+                _, best = res
+                lat = np.minimum(lat, np.sqrt(best) - np.float32(self._skin.limit))
+        return np.maximum(obj, lat).astype(np.float32)
+
+    def estimate_triangles(self, samples: int = 24) -> int:
+        """Expected marching-cubes triangle count from crossed grid edges on sampled slices."""
+        nz = len(self.zs)
+        ks = np.unique(np.linspace(0, nz - 2, min(samples, nz - 1)).round().astype(int))
+        edges = []
+        for k in ks:
+            a, b = self.slice(k) < 0, self.slice(k + 1) < 0
+            e = np.count_nonzero(a[:, 1:] != a[:, :-1]) + np.count_nonzero(a[1:] != a[:-1])
+            edges.append(e + np.count_nonzero(a != b))
+        return int(round(2.0 * float(np.mean(edges)) * (nz - 1)))
+
+    def mesh(self, slab_voxels: int = 8_000_000, progress=None):
+        """Marching cubes over slabs of slices; returns a ``trimesh.Trimesh`` (merged, outward)."""
+        import trimesh
+        from skimage.measure import marching_cubes
+
+        nz, ny, nx = self.shape
+        depth = max(2, slab_voxels // max(1, ny * nx))
+        verts, faces, count = [], [], 0
+        prev = self.slice(0)
+        for k0 in range(0, nz - 1, depth - 1):
+            k1 = min(nz - 1, k0 + depth - 1)
+            vol = np.empty((k1 - k0 + 1, ny, nx), dtype=np.float32)
+            vol[0] = prev
+            for i, k in enumerate(range(k0 + 1, k1 + 1), start=1):
+                vol[i] = self.slice(k)
+            prev = vol[-1]
+            if progress:
+                progress(k1, nz - 1)
+            if vol.min() >= 0 or vol.max() <= 0:
+                continue
+            vv, ff, _, _ = marching_cubes(vol, level=0.0, spacing=(self.v,) * 3)
+            xyz = np.column_stack([vv[:, 2] + self.xs[0], vv[:, 1] + self.ys[0],
+                                   vv[:, 0] + self.zs[k0]])
+            verts.append(xyz)
+            faces.append(ff + count)
+            count += len(xyz)
+        if not verts:
+            raise JobError("the designed part is empty on the preview grid",
+                           fix="use a smaller --voxel-um")
+        m = trimesh.Trimesh(np.concatenate(verts), np.concatenate(faces), process=False)
+        m.merge_vertices()  # slabs share their boundary slice
+        if m.volume < 0:
+            m.invert()
+        return m
+
+
+def _atomic_write(target: Path, data: bytes) -> None:
+    from dlpprep.export.common import AtomicFile
+
+    f = AtomicFile(target)
+    try:
+        f.file.write(data)
+        f.commit()
+    except BaseException:
+        f.abort()
+        raise
+
+
+@click.command()
+@click.argument("job_file", type=click.Path(dir_okay=False, path_type=str))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="mesh file: .stl, .glb or .3mf (also .ply, .obj)")
+@click.option("--voxel-um", type=click.FloatRange(min=1.0), default=100.0, show_default=True,
+              help="grid spacing of the preview (µm); the triangle count goes as 1/voxel²")
+@click.option("--max-triangles", type=click.IntRange(min=1), default=DEFAULT_MAX_TRIANGLES,
+              show_default=True, help="refuse above this many expected triangles")
+@click.option("--force", is_flag=True, help="mesh even above --max-triangles")
+@click.option("-q", "--quiet", is_flag=True, help="no progress bar")
+def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
+    """Mesh the designed part of JOB_FILE (object ∩ lattice) for viewing in CAD."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from dlpprep.build import resolve
+    from dlpprep.commands import err_console
+    from dlpprep.job import load_job
+    from dlpprep.slicer import SliceSetup
+
+    fmt = FORMATS.get(output.suffix.lower())
+    if fmt is None:
+        raise DlpprepError(f"unknown mesh format '{output.suffix}'", field="--output",
+                           fix="use .stl, .glb or .3mf")
+    spec, base = load_job(job_file)
+    job = resolve(spec, base)
+    if not isinstance(job.setup, SliceSetup):
+        raise JobError("preview meshes single-object jobs (object:), not plates (parts:)",
+                       field="parts", fix="preview each part from a job of its own")
+    grid = PreviewGrid(job.setup, voxel_um / 1000.0)
+    nz, ny, nx = grid.shape
+    expected = grid.estimate_triangles()
+    err_console.print(
+        f"[bold]{spec.name}[/]: grid {nx} × {ny} × {nz} at {voxel_um:g} µm; expected about "
+        f"{expected:,} triangles (~{expected * 50 / 1e6:.0f} MB as binary STL)"
+    )
+    if expected > max_triangles and not force:
+        factor = math.sqrt(expected / max_triangles)
+        raise DlpprepError(
+            f"the preview would have about {expected:,} triangles, above the limit of "
+            f"{max_triangles:,}", field="--voxel-um",
+            fix=f"use --voxel-um {math.ceil(voxel_um * factor)} or more, or --force",
+        )
+    with Progress(TextColumn("meshing"), BarColumn(), TimeElapsedColumn(), console=err_console,
+                  disable=quiet) as bar:
+        task = bar.add_task("mesh", total=nz - 1)
+        m = grid.mesh(progress=lambda done, total: bar.update(task, completed=done))
+    data = m.export(file_type=fmt)
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    _atomic_write(output, data)
+    err_console.print(
+        f"wrote {output} ({len(m.faces):,} triangles, {len(data) / 1e6:.1f} MB, "
+        f"volume {m.volume:.1f} mm³, watertight: {'yes' if m.is_watertight else 'no'})"
+    )
