@@ -119,6 +119,51 @@ class PreviewGrid:
         return m
 
 
+_3MF_TYPES = (
+    '<?xml version="1.0" encoding="UTF-8"?>\n'
+    '<Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">'
+    '<Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships'
+    '+xml"/><Default Extension="model" ContentType="application/vnd.ms-package.3dmanufacturing-'
+    '3dmodel+xml"/></Types>'
+)
+_3MF_RELS = (
+    '<?xml version="1.0" encoding="UTF-8"?>\n'
+    '<Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">'
+    '<Relationship Target="/3D/3dmodel.model" Id="rel0" '
+    'Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>'
+)
+
+
+def export_3mf(vertices: np.ndarray, faces: np.ndarray, name: str = "dlpprep preview") -> bytes:
+    """A 3MF package (3MF Core Specification 1.x: one mesh object, millimetres, one build
+    item), written directly so no XML library is needed; entries have fixed timestamps."""
+    import io
+    import zipfile
+    from xml.sax.saxutils import quoteattr
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    vtx = "".join(f'<vertex x="{x:.6g}" y="{y:.6g}" z="{z:.6g}"/>' for x, y, z in v.tolist())
+    tri = "".join(f'<triangle v1="{a}" v2="{b}" v3="{c}"/>' for a, b, c in f.tolist())
+    model = (
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<model unit="millimeter" xml:lang="en-US" '
+        'xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">'
+        f'<metadata name="Title">{name}</metadata><metadata name="Application">dlpprep'
+        f'</metadata><resources><object id="1" type="model" name={quoteattr(name)}><mesh>'
+        f"<vertices>{vtx}</vertices><triangles>{tri}</triangles></mesh></object></resources>"
+        '<build><item objectid="1"/></build></model>'
+    )
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for entry, text in (("[Content_Types].xml", _3MF_TYPES), ("_rels/.rels", _3MF_RELS),
+                            ("3D/3dmodel.model", model)):
+            info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            z.writestr(info, text.encode("utf-8"))
+    return buf.getvalue()
+
+
 def _atomic_write(target: Path, data: bytes) -> None:
     from dlpprep.export.common import AtomicFile
 
@@ -177,7 +222,10 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
                   disable=quiet) as bar:
         task = bar.add_task("mesh", total=nz - 1)
         m = grid.mesh(progress=lambda done, total: bar.update(task, completed=done))
-    data = m.export(file_type=fmt)
+    if fmt == "3mf":  # trimesh's 3MF writer needs lxml; this one needs nothing
+        data = export_3mf(m.vertices, m.faces, spec.name)
+    else:
+        data = m.export(file_type=fmt)
     if isinstance(data, str):
         data = data.encode("utf-8")
     _atomic_write(output, data)
