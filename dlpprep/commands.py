@@ -71,9 +71,13 @@ def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
               help="worker processes (default: number of cores)")
 @click.option("--antialias", type=click.Choice(["none", "gradient", "supersample"]),
               help="override slicing.antialias of the job")
-@click.option("--strict", is_flag=True, help="treat print-readiness issues as errors")
+@click.option("--strict", is_flag=True,
+              help="treat print-readiness issues as errors (implies --check)")
+@click.option("--check/--no-check", "check", default=None,
+              help="read the archive back for print-readiness checks (islands, empty layers, "
+                   "cure depth); default: on for jobs under about 100 full-HD layers")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
-def build(job_file, output, fmt, jobs, antialias, strict, quiet) -> None:
+def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
     """Slice JOB_FILE into a print archive (ChiTuBox zip, SL1 or PNG folder)."""
     from dlpprep.build import build as run_build
     from dlpprep.build import resolve
@@ -123,7 +127,25 @@ def build(job_file, output, fmt, jobs, antialias, strict, quiet) -> None:
         lines += job.setup.summary_lines()
     for line in lines:
         err_console.print(line)
-    _after_build_checks(job, result, strict)
+    if check is None:
+        check = strict or _pixel_layers(job) <= CHECK_BUDGET_PIXEL_LAYERS
+        if not check:
+            err_console.print(
+                f"print-readiness checks skipped for a job this size: run 'dlpprep inspect "
+                f"{result.path}' (or build with --check)"
+            )
+    if check or strict:
+        _after_build_checks(job, result, strict)
+
+
+# read-back checks cost ~15 ms per full-HD layer (decode + labelling), several times the
+# rendering; above this budget they run only when asked for
+CHECK_BUDGET_PIXEL_LAYERS = 100 * 1920 * 1080
+
+
+def _pixel_layers(job) -> int:
+    rx, ry = job.printer.resolution
+    return rx * ry * job.layer_count
 
 
 def _after_build_checks(job, result, strict: bool) -> None:

@@ -15,6 +15,20 @@ from rich.console import Console
 from dlpprep.inspect import inspect_archive
 from dlpprep.inspect.readers import SL1_FIRST_SLOW_LAYERS
 
+# the 3-D distance transform of the feature check costs ~0.1 s and ~10 bytes per pixel of a
+# layer's footprint; above this many pixels it is left to `dlpprep inspect`
+FEATURE_BUDGET_PX = 600 * 600
+
+
+def _footprint_px(job: Any) -> float:
+    """Pixels under the part's (or plate's) bounding box."""
+    pl = getattr(job.setup, "placement", None)
+    if pl is None:
+        rx, ry = job.printer.resolution
+        return float(rx * ry)
+    px, py = job.printer.pixel_pitch_mm
+    return float((pl.hi[0] - pl.lo[0]) / px * (pl.hi[1] - pl.lo[1]) / py)
+
 
 def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
     """Check the written archive; print a short summary and the warnings; return the issues."""
@@ -22,6 +36,7 @@ def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
         result.path,
         resin=job.resin,
         irradiance_mw_dm2=job.printer.light.irradiance_mw_dm2,
+        features=_footprint_px(job) <= FEATURE_BUDGET_PX,
         feature_band=True,
     )
     issues = list(res.issues)

@@ -1,0 +1,299 @@
+"""dlpprep benchmarks: speed and memory against the floors and the mesh route, in one run.
+
+    python benchmarks/run.py [--quick] [--json benchmarks/results/latest.json]
+
+Prints a table with ratios and writes the numbers as JSON. Timed here, never in the tests.
+Each end-to-end figure is `dlpprep build` run as a user runs it (a fresh process, start-up
+included). Run it on an otherwise idle machine: the numbers are wall-clock.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import multiprocessing as mp
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from dlpprep.build import resolve  # noqa: E402
+from dlpprep.design.tpms import GYROID, separable_layer  # noqa: E402
+from dlpprep.export.png import DEFLATE_BACKEND, encode_gray  # noqa: E402
+from dlpprep.job import parse_job  # noqa: E402
+from dlpprep.slicer import Slicer  # noqa: E402
+
+FULL_FRAME_JOB = {
+    "name": "bench-1080p",
+    "printer": "generic-dlp-1080p",
+    "object": {"box": {"size_mm": [94, 52, 30]}},  # near full frame: 1880 × 1040 of 1920 × 1080
+    "scaffold": {"pore_um": 1400, "strut_um": 400},
+    "layer_um": 50,
+}
+
+
+def write_job(folder: Path, job: dict, name: str) -> Path:
+    import yaml
+
+    path = folder / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(job, sort_keys=False))
+    return path
+
+
+def run_build(job_path: Path, out: Path, *args: str) -> dict:
+    """`dlpprep build` in a fresh process; wall time and peak RSS of it and its workers."""
+    code = (
+        "import resource, subprocess, sys, time, json;"
+        "t=time.perf_counter();"
+        f"r=subprocess.run([sys.executable,'-m','dlpprep','build',{str(job_path)!r},'-o',"
+        f"{str(out)!r},'-q',*{list(args)!r}],capture_output=True,text=True);"
+        "dt=time.perf_counter()-t;"
+        "ru=resource.getrusage(resource.RUSAGE_CHILDREN);"
+        "print(json.dumps({'rc':r.returncode,'s':dt,'maxrss_mb':ru.ru_maxrss/1024,"
+        "'stderr':r.stderr[-2000:]}))"
+    )
+    res = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                    text=True, check=True).stdout)
+    if res["rc"] != 0:
+        raise RuntimeError(res["stderr"])
+    with zipfile.ZipFile(out) as zf:
+        res["layers"] = sum(1 for n in zf.namelist() if n[:-4].isdigit())
+    res["layers_per_s"] = res["layers"] / res["s"]
+    return res
+
+
+# ----------------------------------------------------------------------------- floors
+
+_MASKS: list[np.ndarray] = []
+
+
+def _pillow(i: int) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(_MASKS[i]).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+def _fast(i: int) -> bytes:
+    return encode_gray(_MASKS[i])
+
+
+def encode_floor(encoder, n: int, procs: int = 2) -> tuple[float, int]:
+    """Encode the pre-rendered masks on `procs` processes and store them in a zip."""
+    t = time.perf_counter()
+    size = 0
+    with tempfile.TemporaryFile() as f, zipfile.ZipFile(f, "w") as zf:
+        ctx = mp.get_context("fork")
+        with ctx.Pool(procs) as pool:
+            for i, png in enumerate(pool.imap(encoder, range(n), chunksize=4)):
+                zf.writestr(f"{i + 1}.png", png, compress_type=zipfile.ZIP_STORED)
+                size += len(png)
+    return n / (time.perf_counter() - t), size // max(n, 1)
+
+
+# ----------------------------------------------------------------------------- field
+
+def field_timings(job) -> dict:
+    s = Slicer(job.setup)
+    d = job.design
+    z = job.setup.layer_z(100)
+    a, b, c = job.setup.placement.layer_affine(z)
+    xs = (np.arange(1920) + 0.5) * 0.05
+    ys = (np.arange(1080) + 0.5) * 0.05
+
+    def separable():
+        return separable_layer(d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys).value()
+
+    def naive():
+        x, y = np.meshgrid(xs, ys)
+        p = [a[k] * x + b[k] * y + c[k] for k in range(3)]
+        return GYROID.evaluate(*p, d.period_coefficient_per_mm)
+
+    def best(f, n):
+        f()
+        times = []
+        for _ in range(n):
+            t = time.perf_counter()
+            f()
+            times.append(time.perf_counter() - t)
+        return min(times) * 1000
+
+    err = float(np.abs(separable().astype(np.float64) - naive()).max())
+    img = s.layer(100)
+    from PIL import Image
+
+    def pil():
+        buf = io.BytesIO()
+        Image.fromarray(img).save(buf, format="PNG", compress_level=1)
+        return buf.getvalue()
+
+    return {
+        "separable_ms": best(separable, 20),
+        "naive_ms": best(naive, 3),
+        "max_abs_difference": err,
+        "layer_mask_ms": best(lambda: s.layer(100), 10),
+        "png_fast_ms": best(lambda: encode_gray(img), 20),
+        "png_zlib_ms": best(lambda: encode_gray(img, backend="zlib"), 20),
+        "png_pillow_ms": best(pil, 10),
+        "png_fast_bytes": len(encode_gray(img)),
+        "png_pillow_bytes": len(pil()),
+    }
+
+
+# ----------------------------------------------------------------------------- mesh route
+
+def mesh_route(n_layers: int = 100) -> dict:
+    """Marching cubes of a 10 mm gyroid cube at the pixel pitch, then trimesh section + fill."""
+    import trimesh
+    from skimage import measure
+
+    from dlpprep.design import design_scaffold
+
+    d = design_scaffold("gyroid", 1400, 400)
+    pitch = 0.05
+    t0 = time.perf_counter()
+    g = (np.arange(202) - 0.5) * pitch  # one voxel of padding each side: a closed surface
+    x, y, z = np.meshgrid(g, g, g, indexing="ij", sparse=True)
+    field = GYROID.evaluate(x, y, z, d.period_coefficient_per_mm) - d.level_constant
+    inside = (x > 0) & (x < 10) & (y > 0) & (y < 10) & (z > 0) & (z < 10)
+    field = np.where(inside, field, 1.0).astype(np.float32)
+    verts, faces, _, _ = measure.marching_cubes(field, 0.0, spacing=(pitch,) * 3)
+    mesh = trimesh.Trimesh(verts + g[0], faces, process=False)
+    t_mesh = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    from skimage.draw import polygon as fill_polygon
+
+    for k in range(n_layers):
+        zk = (k + 0.5) * 10 / n_layers
+        sec = mesh.section(plane_origin=[0, 0, zk], plane_normal=[0, 0, 1])
+        img = np.zeros((200, 200), dtype=bool)
+        if sec is not None:
+            for loop in sec.discrete:
+                rows, cols = loop[:, 1] / pitch - 0.5, loop[:, 0] / pitch - 0.5
+                rr, cc = fill_polygon(rows, cols, (200, 200))
+                img[rr, cc] ^= True
+    t_slice = (time.perf_counter() - t1) / n_layers * 200
+    return {"triangles": int(len(faces)), "mesh_s": t_mesh, "slice_200_layers_s": t_slice,
+            "total_s": t_mesh + t_slice}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer layers (a smoke run)")
+    ap.add_argument("--json", default=str(REPO / "benchmarks" / "results" / "latest.json"))
+    args = ap.parse_args()
+    out: dict = {"cpu_count": os.cpu_count(), "deflate": DEFLATE_BACKEND}
+    tmp = Path(tempfile.mkdtemp(prefix="dlpprep-bench-"))
+    rows: list[tuple[str, str, str]] = []
+
+    spec, base = parse_job(FULL_FRAME_JOB, tmp)
+    job = resolve(spec, tmp)
+    f = field_timings(job)
+    out["field"] = f
+    rows.append(("full-HD layer field: separable vs naive trig",
+                 f"{f['separable_ms']:.1f} ms vs {f['naive_ms']:.0f} ms",
+                 f"{f['naive_ms'] / f['separable_ms']:.0f}× faster"))
+    rows.append(("full-HD mask PNG: dlpprep vs Pillow level 1",
+                 f"{f['png_fast_ms']:.1f} ms vs {f['png_pillow_ms']:.1f} ms",
+                 f"{f['png_pillow_ms'] / f['png_fast_ms']:.1f}×, "
+                 f"{f['png_fast_bytes'] / f['png_pillow_bytes']:.2f}× the bytes"))
+
+    # end to end, binary, 600 layers (--quick: 30 mm → 6 mm)
+    job_full = dict(FULL_FRAME_JOB)
+    if args.quick:
+        job_full["object"] = {"box": {"size_mm": [94, 52, 6]}}
+    p = write_job(tmp, job_full, "full")
+    e2e = run_build(p, tmp / "full.zip", "--jobs", "2")
+    out["build_binary_jobs2"] = e2e
+    e2e1 = run_build(p, tmp / "full1.zip", "--jobs", "1")
+    out["build_binary_jobs1"] = e2e1
+
+    # floors on the same masks (a sample of the job's layers, rendered once)
+    s = Slicer(job.setup)
+    n_floor = 60 if args.quick else 150
+    _MASKS.extend(s.layer(k) for k in range(0, 600, 600 // n_floor))
+    pil_rate, pil_bytes = encode_floor(_pillow, len(_MASKS))
+    fast_rate, fast_bytes = encode_floor(_fast, len(_MASKS))
+    _MASKS.clear()
+    out["floor_pillow_zip_layers_per_s"] = pil_rate
+    out["floor_fast_zip_layers_per_s"] = fast_rate
+    rows.append((f"build 1920×1080 binary, {e2e['layers']} layers, --jobs 2",
+                 f"{e2e['layers_per_s']:.0f} layers/s",
+                 f"{e2e['layers_per_s'] / pil_rate:.1f}× Pillow-encoding the masks"))
+    rows.append(("  same, --jobs 1", f"{e2e1['layers_per_s']:.0f} layers/s",
+                 f"jobs 2 is {e2e['layers_per_s'] / e2e1['layers_per_s']:.2f}×"))
+    rows.append(("  floor: Pillow PNG + zip, 2 processes", f"{pil_rate:.0f} layers/s",
+                 f"{pil_bytes / 1024:.0f} KB/layer"))
+    rows.append(("  floor: dlpprep PNG + zip, 2 processes", f"{fast_rate:.0f} layers/s",
+                 f"{fast_bytes / 1024:.0f} KB/layer; build reaches "
+                 f"{e2e['layers_per_s'] / fast_rate:.0%}"))
+
+    # anti-aliased
+    job_aa = dict(job_full, slicing={"antialias": "gradient"})
+    if not args.quick:
+        job_aa["object"] = {"box": {"size_mm": [94, 52, 10]}}
+    p = write_job(tmp, job_aa, "aa")
+    aa = run_build(p, tmp / "aa.zip", "--jobs", "2")
+    out["build_gradient_aa_jobs2"] = aa
+    rows.append((f"build 1920×1080 anti-aliased (gradient), {aa['layers']} layers",
+                 f"{aa['layers_per_s']:.0f} layers/s",
+                 f"{e2e['layers_per_s'] / aa['layers_per_s']:.1f}× slower than binary"))
+
+    # memory: 200 vs 2000 layers
+    for n in ((200, 2000) if not args.quick else (40, 400)):
+        job_m = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [94, 52, n * 0.05]}})
+        p = write_job(tmp, job_m, f"mem{n}")
+        m = run_build(p, tmp / f"mem{n}.zip", "--jobs", "2")
+        out[f"build_{n}_layers"] = m
+        (tmp / f"mem{n}.zip").unlink()
+    lo, hi = (200, 2000) if not args.quick else (40, 400)
+    m_lo, m_hi = out[f"build_{lo}_layers"], out[f"build_{hi}_layers"]
+    rows.append((f"peak RSS, {lo} → {hi} full-HD layers",
+                 f"{m_lo['maxrss_mb']:.0f} → {m_hi['maxrss_mb']:.0f} MB",
+                 f"+{m_hi['maxrss_mb'] / m_lo['maxrss_mb'] - 1:.1%}; "
+                 f"{m_hi['layers_per_s']:.0f} layers/s"))
+
+    # mesh route for the 10 mm cube vs dlpprep on the same cube
+    mr = mesh_route(40 if args.quick else 100)
+    cube = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [10, 10, 10]}})
+    p = write_job(tmp, cube, "cube")
+    c = run_build(p, tmp / "cube.zip", "--jobs", "2")
+    out["mesh_route"] = mr
+    out["build_cube_10mm"] = c
+    rows.append((f"10 mm cube: mesh route (marching cubes {mr['triangles'] / 1e6:.1f} M tri + "
+                 "section/fill)", f"{mr['total_s']:.1f} s",
+                 f"dlpprep build {c['s']:.2f} s: {mr['total_s'] / c['s']:.0f}× faster"))
+
+    # vertebra (mesh object) on the D4K
+    vert = REPO / "examples" / "vertebra-L2.yaml"
+    if vert.exists():
+        v = run_build(vert, tmp / "vertebra.zip", "--jobs", "2")
+        out["build_vertebra_d4k"] = v
+        rows.append((f"vertebra L2 (mesh, 40 k triangles) on D4K 2800×1660, {v['layers']} layers",
+                     f"{v['layers_per_s']:.0f} layers/s", f"{v['s']:.1f} s"))
+
+    w = max(len(r[0]) for r in rows)
+    print(f"{'benchmark':<{w}}  {'result':<22}  ratio / note")
+    for name, res, note in rows:
+        print(f"{name:<{w}}  {res:<22}  {note}")
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for v in out.values():
+        if isinstance(v, dict):
+            v.pop("stderr", None)
+    path.write_text(json.dumps(out, indent=1))
+    print(f"\nJSON: {path}")
+
+
+if __name__ == "__main__":
+    main()
