@@ -127,7 +127,10 @@ def last_line(line: str) -> int | None:
 
 # ------------------------------------------------------------------------------ long commands
 
-LONG_COMMANDS = ("G4", "G28", "G29", "M400", "M109", "M190", "M24", "M28")
+# commands whose duration is unknown to the host: they get serial.long_command_timeout_s
+LONG_COMMANDS = ("G28", "G29", "M109", "M190", "M303")
+# commands that wait for queued moves to finish (Marlin acks moves when they are planned)
+SYNC_COMMANDS = ("G4", "M400", "M6054")
 
 
 def command_word(cmd: str) -> str:
@@ -244,6 +247,10 @@ class MarlinLink:
         self._replies: dict[int, Reply] = {}
         self._done: set[int] = set()
         self._resetting = False
+        self._timeouts: dict[int, float] = {}
+        self._z: float | None = None
+        self._feed = 0.0
+        self._motion_s = 0.0
 
     # -- public -----------------------------------------------------------------------------
 
@@ -267,9 +274,22 @@ class MarlinLink:
         self._next_n += 1
         self._history[n] = cmd
         self._replies[n] = Reply(cmd)
+        word = command_word(cmd)
+        if word in ("G0", "G1"):
+            self._timeouts[n] = self.timeout_s + (move := self._move_s(cmd))
+            self._motion_s += move
+        elif word in SYNC_COMMANDS:
+            self._timeouts[n] = self.timeout_s + self._motion_s + dwell_s(cmd)
+            self._motion_s = 0.0
+        elif word in LONG_COMMANDS:
+            self._timeouts[n] = self.long_timeout_s
+            self._motion_s = 0.0
+        else:
+            self._timeouts[n] = self.timeout_s
         while len(self._history) > self.HISTORY:
             old, _ = self._history.popitem(last=False)
             self._replies.pop(old, None)
+            self._timeouts.pop(old, None)
             self._done.discard(old)
         self._pump(lambda: self._next_send > n)
         return n
@@ -297,11 +317,16 @@ class MarlinLink:
         first_open = self._outstanding[0] if self._outstanding else self._next_send
         return first_open - 1
 
-    def _timeout_for(self, cmd: str) -> float:
-        word = command_word(cmd)
-        if word in LONG_COMMANDS:
-            return dwell_s(cmd) + self.long_timeout_s
-        return self.timeout_s
+    def _move_s(self, cmd: str) -> float:
+        """Seconds a Z move takes at its feed (tracked from the commands sent so far)."""
+        z, f = param(cmd, "Z"), param(cmd, "F")
+        if f:
+            self._feed = f
+        if z is None:
+            return 0.0
+        d = abs(z - self._z) if self._z is not None else 0.0
+        self._z = z
+        return d / self._feed * 60.0 if self._feed else 0.0
 
     def _transmit(self, n: int, *, again: bool = False) -> None:
         line = frame(n, self._history[n]) + "\n"
@@ -311,10 +336,10 @@ class MarlinLink:
             self.stats.resends += 1
         log.debug("> %s", line.rstrip())
         self._outstanding.append(n)
-        self._arm(self._history[n])
+        self._arm(n)
 
-    def _arm(self, cmd: str) -> None:
-        self._deadline = self.clock() + self._timeout_for(cmd)
+    def _arm(self, n: int) -> None:
+        self._deadline = self.clock() + self._timeouts.get(n, self.timeout_s)
 
     def _fill(self) -> None:
         while self._next_send < self._next_n and len(self._outstanding) < self.window:
@@ -356,7 +381,7 @@ class MarlinLink:
         elif is_busy(line):
             self.stats.busy += 1
             if self._outstanding:
-                self._arm(self._history.get(self._outstanding[0], ""))
+                self._arm(self._outstanding[0])
         elif low.startswith("error"):
             if is_line_error(line):
                 self._line_error = line
@@ -400,7 +425,7 @@ class MarlinLink:
         if r is not None:
             r.ok = line
         if self._outstanding:
-            self._arm(self._history.get(self._outstanding[0], ""))
+            self._arm(self._outstanding[0])
 
     def _on_resend(self, m: int, implied: bool = False) -> None:
         self.stats.resend_requests += 1
@@ -408,8 +433,10 @@ class MarlinLink:
         self._tries = 0
         if self._resetting:
             m = 0  # the printer still counts from its old numbering: M110 again
-        if (m - 1) in self._dups and (line_err is None or is_line_number_error(line_err)):
-            # the verdict on a duplicate we sent ourselves: the printer has m-1 and wants m
+        stale = (m - 1) in self._dups and (m - 1) <= self._acked_upto()
+        if stale and (line_err is None or is_line_number_error(line_err)):
+            # the verdict on a duplicate we sent ourselves after its ok had arrived after all:
+            # the printer has m-1 and wants m, which is in flight already
             self._dups.discard(m - 1)
             self.stats.ignored_resends += 1
             self._expect_resend_ok(implied)

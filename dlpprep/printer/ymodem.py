@@ -12,12 +12,15 @@ from __future__ import annotations
 
 import binascii
 import io
+import logging
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, Protocol
+
+log = logging.getLogger("dlpprep.printer")
 
 SOH, STX, EOT, ACK, NAK, CAN, CRC_C, SUB = 0x01, 0x02, 0x04, 0x06, 0x15, 0x18, 0x43, 0x1A
 
@@ -144,6 +147,8 @@ class YmodemSender:
                 return
             if r is None:
                 self.stats.timeouts += 1
+                log.info("YMODEM block %d: no answer in %.0f s, sending again", block[1],
+                         self.ack_timeout_s)
             else:
                 self.stats.naks += 1
         self.cancel()
@@ -237,9 +242,10 @@ class YmodemReceiver:
         self.sink = sink
         self.stats = TransferStats()
 
-    def _purge(self) -> None:
-        """Drop input until the line is quiet (the rest of a broken block)."""
-        while self.ch.read(2048, self.block_timeout_s):
+    def _purge(self, quiet_s: float | None = None) -> None:
+        """Drop input until the line is quiet for ``quiet_s`` (the rest of a broken block)."""
+        quiet = self.block_timeout_s if quiet_s is None else quiet_s
+        while self.ch.read(4096, quiet):
             pass
 
     def _read_block(self, first: int) -> tuple[int, bytes] | None:
@@ -328,7 +334,8 @@ class YmodemReceiver:
             eots = 0
             blk = self._read_block(c)
             if blk is None:
-                self._purge()
+                # a whole block with a bad CRC leaves a quiet line; a short one waited already
+                self._purge(self.block_timeout_s / 5)
                 errors += 1
                 if errors > self.retries * 4:
                     self._cancel("too many damaged blocks")

@@ -1,0 +1,261 @@
+"""``dlpprep upload``, ``dlpprep print`` and ``dlpprep mock-printer``: thin click commands.
+
+The work is in :mod:`~dlpprep.printer.upload`, :mod:`~dlpprep.printer.job` and
+:mod:`~dlpprep.printer.mock`; this module reads options, shows progress on stderr and prints a
+one-paragraph summary.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import sys
+import threading
+import zipfile
+from pathlib import Path
+
+import click
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    DownloadColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+    TransferSpeedColumn,
+)
+
+from dlpprep.errors import DlpprepError
+from dlpprep.profiles import PrinterProfile, load_printer
+
+DEFAULT_PRINTER = "generic-dlp-1080p"
+
+
+def _stderr() -> Console:
+    return Console(stderr=True)
+
+
+def _profile_for(
+    archive: Path | None, printer: str | None, timeout: float | None
+) -> PrinterProfile:
+    """The printer profile: ``--printer``, else the one recorded in the archive, else generic."""
+    ref = printer
+    if ref is None and archive is not None:
+        try:
+            with zipfile.ZipFile(archive) as z:
+                meta = json.loads(z.read("dlpprep.json"))
+            p = meta.get("printer")
+            ref = p.get("id") if isinstance(p, dict) else p if isinstance(p, str) else None
+        except (KeyError, OSError, ValueError, zipfile.BadZipFile, AttributeError):
+            ref = None
+    overrides = {"serial": {"timeout_s": timeout}} if timeout else None
+    try:
+        return load_printer(ref or DEFAULT_PRINTER, overrides)
+    except DlpprepError:
+        if printer is not None:
+            raise
+        return load_printer(DEFAULT_PRINTER, overrides)
+
+
+def _verbose(v: int) -> None:
+    if v:
+        logging.basicConfig(
+            level=logging.DEBUG if v > 1 else logging.INFO,
+            format="%(relativeCreated)8.0f ms %(message)s",
+            stream=sys.stderr,
+        )
+
+
+_port = click.option(
+    "--port", "-p", required=True, help="pyserial URL: /dev/ttyUSB0, COM3, socket://h:p"
+)
+_printer = click.option("--printer", help="printer profile id or YAML (default: the archive's)")
+_baud = click.option("--baud", type=int, help="override the profile's baud rate")
+_timeout = click.option(
+    "--timeout", type=float, help="seconds to wait for 'ok' (profile: serial.timeout_s)"
+)
+_verb = click.option("-v", "--verbose", count=True, help="log the exchange (-vv: every line)")
+
+
+@click.command("upload")
+@click.argument("archive", type=click.Path(dir_okay=False, path_type=Path))
+@_port
+@click.option("--name", help="name in the printer's storage (default: the archive's file name)")
+@_printer
+@_baud
+@_timeout
+@click.option("--no-handshake", is_flag=True, help="send YMODEM at once (boot loaders, rb)")
+@_verb
+def upload(archive, port, name, printer, baud, timeout, no_handshake, verbose) -> None:
+    """Put ARCHIVE into the printer's storage (YMODEM, confirmed by the printer's listing)."""
+    from dlpprep.printer.session import connect
+    from dlpprep.printer.transport import open_for_profile
+    from dlpprep.printer.upload import upload as do_upload
+
+    _verbose(verbose)
+    if not archive.is_file():
+        raise DlpprepError(f"archive not found: {archive}", fix="check the path")
+    profile = _profile_for(archive, printer, timeout)
+    s = profile.serial
+    size = archive.stat().st_size
+    if no_handshake:
+        transport, link = open_for_profile(port, s, baud), None
+    else:
+        session = connect(port, s, baud=baud)
+        transport, link = session.transport, session.link
+    try:
+        with Progress(
+            TextColumn("upload"), BarColumn(), DownloadColumn(), TransferSpeedColumn(),
+            TimeRemainingColumn(), console=_stderr(), transient=True,
+        ) as bar:
+            task = bar.add_task("upload", total=size)
+            result = do_upload(
+                transport, archive, link=link, name=name,
+                start_command=s.upload_start_command, list_command=s.list_command,
+                progress=lambda n: bar.advance(task, n),
+            )
+    finally:
+        transport.close()
+    if result.warning:
+        click.echo(f"warning: {result.warning}", err=True)
+    extra = f"; line protocol: {link.stats.summary()}" if link is not None else ""
+    click.echo(result.summary() + extra)
+
+
+@click.command("print")
+@click.argument("archive", type=click.Path(dir_okay=False, path_type=Path))
+@_port
+@click.option("--from-storage", "stored", metavar="NAME", help="start stored job NAME (M23/M24)")
+@click.option("--resume-from-layer", type=int, default=1, metavar="K", help="continue at layer K")
+@_printer
+@_baud
+@_timeout
+@_verb
+def print_job(archive, port, stored, resume_from_layer, printer, baud, timeout, verbose) -> None:
+    """Print ARCHIVE: stream its G-code layer by layer, or run a job stored on the printer."""
+    from dlpprep.printer.gcode import read_archive
+    from dlpprep.printer.job import PrintRunner, run_stored
+    from dlpprep.printer.session import connect
+    from dlpprep.printer.upload import list_storage
+
+    _verbose(verbose)
+    job = read_archive(archive)
+    profile = _profile_for(archive, printer, timeout)
+    session = connect(port, profile.serial, baud=baud)
+    link = session.link
+    try:
+        files = list_storage(link, profile.serial.list_command)
+        want = stored or archive.name
+        if files is None:
+            click.echo(
+                "warning: the printer cannot list its storage; cannot check that the layer "
+                f"images of {want} are on it",
+                err=True,
+            )
+        elif want.lower() not in {f.lower() for f in files}:
+            if stored:
+                raise DlpprepError(f"the printer has no stored job {stored!r}",
+                                   fix=f"stored: {', '.join(files) or 'nothing'}")
+            click.echo(
+                f"warning: {want} is not in the printer's storage, so M6054 finds no layer "
+                f"images; run 'dlpprep upload {archive} --port {port}' first",
+                err=True,
+            )
+        if stored:
+            with Progress(TextColumn("print (stored)"), BarColumn(), TimeElapsedColumn(),
+                          console=_stderr(), transient=True) as bar:
+                task = bar.add_task("print", total=None)
+                res = run_stored(
+                    link, stored,
+                    on_progress=lambda a, b: bar.update(task, completed=a, total=b),
+                )
+            click.echo(f"stored job {stored} finished in {res.seconds:.0f} s; "
+                       f"line protocol: {link.stats.summary()}")
+            return
+        total = len(job.layers)
+        with Progress(
+            TextColumn("print"), BarColumn(), MofNCompleteColumn(), TextColumn("layers"),
+            TimeElapsedColumn(), TimeRemainingColumn(), console=_stderr(), transient=True,
+        ) as bar:
+            task = bar.add_task("print", total=total, completed=resume_from_layer - 1)
+            runner = PrintRunner(
+                link, job,
+                lift_mm=profile.motion.lift_mm, lift_speed_mm_min=profile.motion.lift_speed_mm_min,
+                max_z_mm=profile.build.max_height_mm,
+                on_layer=lambda layer: bar.update(task, completed=layer.number),
+            )
+            try:
+                res = runner.run(resume_from_layer)
+            except KeyboardInterrupt:
+                bar.stop()
+                click.echo(
+                    f"interrupted after layer {runner.layers_done}/{total}: {runner.stop_report}; "
+                    f"continue with --resume-from-layer {runner.layers_done + 1}",
+                    err=True,
+                )
+                sys.exit(130)
+            except DlpprepError as e:
+                raise type(e)(
+                    f"print stopped after layer {runner.layers_done}/{total}: {e} "
+                    f"(continue with --resume-from-layer {runner.layers_done + 1})"
+                ) from None
+        click.echo(
+            f"printed {res.layers_done - resume_from_layer + 1} layers "
+            f"({resume_from_layer}..{res.layers_done} of {total}) in {res.seconds:.1f} s; "
+            f"line protocol: {link.stats.summary()}"
+        )
+    finally:
+        session.close()
+
+
+@click.command("mock-printer")
+@click.option("--faults", default="", help="fault spec, e.g. flip=10k,drop=50k,resend=40 (docs)")
+@click.option("--storage", type=click.Path(file_okay=False, path_type=Path),
+              help="folder for uploaded files (default: a temporary one)")
+@click.option("--time-scale", type=float, default=1.0, help="run waits this many times faster")
+@click.option("--resend-style", type=click.Choice(["no-ok", "ok"]), default="no-ok",
+              help="'ok': follow 'Resend: n' with ok, as older firmware does")
+@click.option("--no-list", is_flag=True, help="answer M20 with 'Unknown command'")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="write the event log (JSON) here when the mock exits")
+def mock_printer(faults, storage, time_scale, resend_style, no_list, log_path) -> None:
+    """Run a simulated DLP printer on a pseudo-terminal and print its port path."""
+    from dlpprep.printer.faults import Faults
+    from dlpprep.printer.mock import MockPrinter
+
+    spec = Faults.parse(faults)
+    m = MockPrinter(storage, spec, time_scale=time_scale, resend_style=resend_style,
+                    list_files=not no_list)
+    m.start()
+    click.echo(m.port)
+    sys.stdout.flush()
+    click.echo(f"mock printer on {m.port} (faults: {spec.describe()}); Ctrl-C to stop", err=True)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    try:
+        while not done.wait(0.2):
+            if m.cable_pulled or m.error:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stored = m.files()
+        m.stop()
+    ex = m.exposures
+    click.echo(
+        f"mock printer: {len(ex)} exposures, files {stored}, "
+        f"light {'ON' if m.light_on else 'off'}, stats {json.dumps(m.stats)}",
+        err=True,
+    )
+    if log_path:
+        log_path.write_text(json.dumps({
+            "events": [{"t": e.t, "kind": e.kind, **e.data} for e in m.events],
+            "exposures": [vars(x) for x in ex],
+            "stats": m.stats,
+            "light_on": m.light_on,
+        }, indent=1))
+    if m.error:
+        raise DlpprepError(f"mock printer failed: {m.error}")
