@@ -248,6 +248,8 @@ class MarlinLink:
         self._done: set[int] = set()
         self._resetting = False
         self._timeouts: dict[int, float] = {}
+        self._stale = 0  # rejections still to come for lines sent behind a rejected one
+        self._rewound_to = -1
         self._z: float | None = None
         self._feed = 0.0
         self._motion_s = 0.0
@@ -416,6 +418,7 @@ class MarlinLink:
             self._swallow_ok -= 1
             return
         self._tries = 0
+        self._stale = 0
         if not self._outstanding:
             return  # a stray ok (e.g. of a line answered twice): nothing to acknowledge
         n = self._outstanding.popleft()
@@ -441,6 +444,13 @@ class MarlinLink:
             self.stats.ignored_resends += 1
             self._expect_resend_ok(implied)
             return
+        if self._stale and m == self._rewound_to:
+            # lines that were in flight behind the rejected one are rejected too, each with
+            # the same request: we are re-sending them already
+            self._stale -= 1
+            self.stats.ignored_resends += 1
+            self._expect_resend_ok(implied)
+            return
         if m > self._next_n or (m < self._next_send and m not in self._history):
             raise PrinterError(
                 f"printer asked to resend line {m}, which was never sent or is too old "
@@ -459,6 +469,9 @@ class MarlinLink:
         for n in list(self._outstanding):
             if n < m:
                 self._done.add(n)
+        self._stale = sum(1 for n in self._outstanding if n >= m) - 1 if not implied else 0
+        self._stale = max(0, self._stale)
+        self._rewound_to = m
         self._outstanding.clear()
         self._next_send = m
         self._expect_resend_ok(implied)
