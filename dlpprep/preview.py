@@ -211,6 +211,12 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
         f"[bold]{spec.name}[/]: grid {nx} × {ny} × {nz} at {voxel_um:g} µm; expected about "
         f"{expected:,} triangles (~{expected * 50 / 1e6:.0f} MB as binary STL)"
     )
+    d = job.design
+    if d is not None and min(d.strut_um, d.pore_um) < 3 * voxel_um:
+        err_console.print(
+            f"[yellow]warning:[/] struts of {d.strut_um:.0f} µm span under 3 voxels of "
+            f"{voxel_um:g} µm: the preview loses or breaks them (the slices do not)"
+        )
     if expected > max_triangles and not force:
         factor = math.sqrt(expected / max_triangles)
         raise DlpprepError(

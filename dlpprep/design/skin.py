@@ -71,7 +71,7 @@ class SkinField:
         self.reach = int(np.floor(self.limit / dz + 1e-9))  # neighbour layers that can count
         self.faces = tuple(f for f in FACES if f in faces)
         self.all_faces = len(self.faces) == 3
-        cap = 2 * self.reach + 6
+        cap = 2 * self.reach + 2  # the window of consecutive layers, plus one
         self._masks: OrderedDict[int, np.ndarray | None] = OrderedDict()
         self._dist: OrderedDict[int, tuple | None] = OrderedDict()
         self._cap = cap
