@@ -395,13 +395,15 @@ class MockPrinter:
                 return
         if f.n is not None:
             self.last_n = f.n
-        if self._line_faults["busy"].hit():
+        # busy and delay faults strike only while the light is off: they model a slow
+        # controller, not a projector that overexposes (host-timed exposure cannot prevent that)
+        if not self.light_on and self._line_faults["busy"].hit():
             self.stats["busy_periods"] += 1
             self._wall_wait(self.faults.busy_s, busy=True)
         replies = self._execute(f.cmd)
         if replies is None:
             return
-        if self._line_faults["delay"].hit():
+        if not self.light_on and self._line_faults["delay"].hit():
             self.stats["delayed_oks"] += 1
             self._wall_wait(self.faults.delay_s, busy=False)
         if self._line_faults["noack"].hit():

@@ -16,6 +16,15 @@ import serial
 
 from dlpprep.errors import PrinterError
 
+try:  # pyserial's posix flush() lets termios.error (not an OSError) escape when a pty vanishes
+    import termios
+
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (
+        serial.SerialException, OSError, termios.error,
+    )
+except ImportError:  # Windows
+    _PORT_ERRORS = (serial.SerialException, OSError)
+
 LOST = (
     "connection to the printer lost ({detail}); check the cable and that the printer is on, "
     "then run the command again"
@@ -45,7 +54,7 @@ class SerialTransport:
                 n = self.port.write(view)
             except serial.SerialTimeoutException:
                 n = 0
-            except (serial.SerialException, OSError) as e:
+            except _PORT_ERRORS as e:
                 raise PrinterError(LOST.format(detail=f"write failed: {e}")) from None
             n = len(view) if n is None else n
             if n <= 0:
@@ -64,10 +73,10 @@ class SerialTransport:
             view = view[n:]
         try:
             self.port.flush()
-        except (serial.SerialException, OSError) as e:
-            raise PrinterError(LOST.format(detail=f"flush failed: {e}")) from None
         except serial.SerialTimeoutException:
             pass
+        except _PORT_ERRORS as e:
+            raise PrinterError(LOST.format(detail=f"flush failed: {e}")) from None
 
     # -- reading -----------------------------------------------------------------------------
 
@@ -77,7 +86,7 @@ class SerialTransport:
         try:
             waiting = self.port.in_waiting
             chunk = self.port.read(max(1, waiting))
-        except (serial.SerialException, OSError, TypeError) as e:
+        except (*_PORT_ERRORS, TypeError) as e:
             # pyserial raises SerialException with "returned no data" when a pty or USB
             # adapter vanishes; TypeError comes from a port closed under our feet
             raise PrinterError(LOST.format(detail=str(e) or type(e).__name__)) from None

@@ -1,0 +1,189 @@
+"""Upload and print against the mock printer on a real pty, with faults injected."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+
+from dlpprep.errors import PrinterError
+from dlpprep.printer.gcode import read_archive
+from dlpprep.printer.job import PrintRunner, run_stored
+from dlpprep.printer.mock import MockPrinter
+from dlpprep.printer.session import connect
+from dlpprep.printer.synthetic import write_archive
+from dlpprep.printer.upload import upload
+from dlpprep.profiles import load_printer
+
+FAST = {"serial": {"timeout_s": 0.3}}
+
+
+@pytest.fixture(scope="module")
+def archives(tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("archives")
+    return {
+        "job200": write_archive(d / "job200.zip", 200),
+        "big": write_archive(d / "big.zip", 10, pad_to=5 * 1024 * 1024),
+    }
+
+
+def serial_cfg():
+    return load_printer("generic-dlp-1080p", FAST).serial
+
+
+def sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def test_5mb_upload_through_flipped_bits_and_dropped_bytes(archives, tmp_path):
+    src = archives["big"]
+    with MockPrinter(tmp_path, "flip=10k,drop=50k,seed=11", block_timeout_s=0.02) as m:
+        s = connect(m.port, serial_cfg())
+        try:
+            res = upload(s.transport, src, link=s.link)
+        finally:
+            s.close()
+        assert m.files() == {src.name: src.stat().st_size}
+        assert sha(tmp_path / src.name) == sha(src)
+        # every injected fault cost (at least) one retransmission, and the summary says so
+        faults = m.stats["flipped_bits"] + m.stats["dropped_bytes"]
+        assert m.stats["dropped_bytes"] >= 50 and m.stats["flipped_bits"] >= 250
+        assert res.ymodem.retries >= faults * 0.9
+        assert res.confirmed and f"{res.ymodem.retries} retries" in res.summary()
+        print(res.summary(), m.stats)
+
+
+def check_layers(m: MockPrinter, job, first: int = 1, slack: float = 0.1) -> None:
+    layers = job.layers[first - 1 :]
+    ex = m.exposures
+    assert [e.image for e in ex] == [layer.image for layer in layers]  # each exactly once
+    for e, layer in zip(ex, layers, strict=True):
+        assert e.z == pytest.approx(layer.z, abs=1e-6)
+        # printer time: the dwell plus the real latency of the next line (well under 0.1 s)
+        assert layer.exposure_s <= e.duration < layer.exposure_s + slack
+    assert not m.light_on
+    assert not any(ev.data.get("light") for ev in m.events if ev.kind == "z")  # no move lit
+
+
+@pytest.mark.parametrize("style", ["no-ok", "ok"])
+def test_200_layers_with_spurious_resends_and_busy(archives, tmp_path, style):
+    job = read_archive(archives["job200"])
+    # busy periods (real seconds) longer than the 0.3 s timeout: only busy: keeps them alive
+    faults = "resend=40,busy=400:0.5,seed=3"
+    with MockPrinter(tmp_path, faults, time_scale=1e5, resend_style=style) as m:
+        s = connect(m.port, serial_cfg())
+        try:
+            res = PrintRunner(s.link, job).run()
+        finally:
+            s.close()
+        assert res.completed and res.layers_done == 200
+        assert m.stats["spurious_resends"] >= 30 and m.stats["busy_periods"] >= 2
+        assert s.link.stats.timeouts == 0  # busy: extended the timeout every time
+        assert m.stats["lines"] > s.link.stats.sent - 5
+        check_layers(m, job)
+        assert m.error is None
+
+
+def test_lost_oks_and_delays_are_recovered(archives, tmp_path):
+    job = read_archive(archives["job200"])
+    job.layers = job.layers[:15]
+    # noack costs one host timeout each; keep exposures short in real time with a fast clock
+    with MockPrinter(tmp_path, "noack=25,delay=30:0.1,seed=5", time_scale=1e5) as m:
+        s = connect(m.port, load_printer("generic-dlp-1080p", {"serial": {"timeout_s": 0.2}})
+                    .serial)
+        try:
+            PrintRunner(s.link, job).run()
+        finally:
+            s.close()
+        assert m.stats["dropped_oks"] >= 3
+        assert s.link.stats.timeouts >= m.stats["dropped_oks"] - 1
+        # a lost ok of the light-on line lengthens that exposure by up to the host timeout:
+        # the exposure is timed by the host's lines, one in flight
+        # (+ 0.25 s once, while the link learns whether this firmware sends ok after Resend)
+        check_layers(m, job, slack=0.2 + 0.25 + 0.1)
+
+
+def test_pulled_cable_mid_upload(archives, tmp_path):
+    src = archives["big"]
+    with MockPrinter(tmp_path, "disconnect-bytes=2M") as m:
+        s = connect(m.port, serial_cfg())
+        with pytest.raises(PrinterError, match="connection to the printer lost") as e:
+            upload(s.transport, src, link=s.link)
+        s.close()
+        assert "upload of big.zip failed after" in str(e.value)
+        assert m.wait_disconnected()
+        assert m.files() == {}  # no file that looks complete, and no partial file either
+        assert not list(tmp_path.iterdir())
+        assert any(ev.kind == "upload_aborted" for ev in m.events)
+
+
+def test_pulled_cable_mid_print_turns_light_off(archives, tmp_path):
+    job = read_archive(archives["job200"])
+    with MockPrinter(tmp_path, "disconnect-lines=503", time_scale=1e5) as m:
+        s = connect(m.port, serial_cfg())
+        runner = PrintRunner(s.link, job)
+        with pytest.raises(PrinterError, match="connection to the printer lost") as e:
+            runner.run()
+        s.close()
+        assert "could not turn the light off" in str(e.value)  # the host says so honestly
+        assert m.wait_disconnected()
+        assert not m.light_on
+        assert 50 < runner.layers_done < 70
+
+
+def test_host_loss_with_light_on_switches_it_off(archives, tmp_path):
+    """The host vanishes during an exposure: the printer itself turns the light off."""
+    with MockPrinter(tmp_path, time_scale=1.0) as m:
+        s = connect(m.port, serial_cfg())
+        s.link.command("M106 S255")
+        s.link.send("G4 P60000")  # a minute's exposure, then the cable goes
+        s.close()
+        assert m.wait_disconnected()
+        assert not m.light_on
+        assert m.exposures[-1].duration < 5
+
+
+def test_error_mid_print_turns_light_off_and_lifts(archives, tmp_path):
+    job = read_archive(archives["job200"])
+    with MockPrinter(tmp_path, time_scale=1e5) as m:
+        s = connect(m.port, serial_cfg())
+        orig = m._execute
+
+        def failing(cmd):
+            if cmd == "M106 S255" and len(m.exposures) == 3:
+                m._light(True)
+                return ["Error:Projector lamp failure"]  # an error that is not about lines
+            return orig(cmd)
+
+        m._execute = failing
+        runner = PrintRunner(s.link, job, lift_mm=5.0)
+        with pytest.raises(PrinterError, match="lamp failure") as e:
+            runner.run()
+        s.close()
+        assert "light turned off and platform lifted" in str(e.value)
+        assert not m.light_on
+        assert m.z == pytest.approx(job.layers[3].z + 5.0)
+
+
+def test_resume_from_layer(archives, tmp_path):
+    job = read_archive(archives["job200"])
+    job.layers = job.layers[:30]
+    with MockPrinter(tmp_path, time_scale=1e5) as m:
+        s = connect(m.port, serial_cfg())
+        PrintRunner(s.link, job).run(resume_from_layer=21)
+        s.close()
+        check_layers(m, job, first=21)
+        assert not any(e.data.get("home") for e in m.events)  # no homing into the part
+
+
+def test_stored_job_runs_and_is_followed(archives, tmp_path):
+    src = archives["job200"]
+    with MockPrinter(tmp_path, time_scale=1e5) as m:
+        s = connect(m.port, serial_cfg())
+        upload(s.transport, src, link=s.link)
+        seen = []
+        res = run_stored(s.link, src.name, poll_s=0.05, on_progress=lambda a, b: seen.append(a))
+        s.close()
+        assert res.completed and seen
+        assert len(m.exposures) == 200 and not m.light_on
