@@ -1,0 +1,126 @@
+"""``dlpprep upload``, ``print`` and ``mock-printer`` as a user types them (subprocesses)."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dlpprep.printer.mock import MockPrinter
+from dlpprep.printer.synthetic import write_archive
+
+DLPPREP = [sys.executable, "-m", "dlpprep"]
+
+
+def run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([*DLPPREP, *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory) -> Path:
+    return write_archive(tmp_path_factory.mktemp("cli") / "job60.zip", 60)
+
+
+def test_upload_then_print(job, tmp_path):
+    with MockPrinter(tmp_path, "flip=5k,resend=30,seed=9", time_scale=1e5) as m:
+        up = run("upload", str(job), "--port", m.port)
+        assert up.returncode == 0, up.stderr
+        assert "confirmed by the printer's listing" in up.stdout and "retries" in up.stdout
+        assert m.files() == {job.name: job.stat().st_size}
+        pr = run("print", str(job), "--port", m.port, "--timeout", "0.5")
+        assert pr.returncode == 0, pr.stderr
+        assert "printed 60 layers" in pr.stdout and "resend requests" in pr.stdout
+        assert "warning" not in pr.stderr  # the archive is in storage
+        assert [e.image for e in m.exposures] == [f"{k}.png" for k in range(1, 61)]
+        assert not m.light_on
+
+
+def test_print_warns_when_storage_cannot_be_listed(job, tmp_path):
+    with MockPrinter(tmp_path, time_scale=1e5, list_files=False) as m:
+        pr = run("print", str(job), "--port", m.port, "--resume-from-layer", "55")
+        assert pr.returncode == 0, pr.stderr
+        assert "warning: the printer cannot list its storage" in pr.stderr
+        assert "printed 6 layers (55..60 of 60)" in pr.stdout
+
+
+def test_pulled_cable_mid_print_exits_1_with_one_line(job, tmp_path):
+    with MockPrinter(tmp_path, "disconnect-lines=200", time_scale=1e5) as m:
+        pr = run("print", str(job), "--port", m.port)
+        assert pr.returncode == 1
+        last = pr.stderr.strip().splitlines()[-1]
+        assert last.startswith("error: print stopped after layer")
+        assert "connection to the printer lost" in last and "--resume-from-layer" in last
+        assert m.wait_disconnected() and not m.light_on
+
+
+def test_pulled_cable_mid_upload_exits_1(tmp_path):
+    big = write_archive(tmp_path / "big.zip", 5, pad_to=600_000)
+    store = tmp_path / "store"
+    with MockPrinter(store, "disconnect-bytes=300k") as m:
+        up = run("upload", str(big), "--port", m.port)
+        assert up.returncode == 1
+        assert "error: upload of big.zip failed" in up.stderr
+        assert m.wait_disconnected()
+        assert m.files() == {}
+
+
+def test_killed_host_mid_print_leaves_light_off(job, tmp_path):
+    with MockPrinter(tmp_path, time_scale=10.0) as m:  # slow enough that the exposure lasts
+        p = subprocess.Popen([*DLPPREP, "print", str(job), "--port", m.port],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            for _ in range(3000):
+                if m.light_on:
+                    break
+                p.poll()
+                assert p.returncode is None
+                time.sleep(0.01)
+            assert m.light_on
+            p.kill()  # no chance to clean up: the printer must notice the port closing
+            p.wait(10)
+        finally:
+            if p.poll() is None:
+                p.kill()
+        assert m.wait_disconnected()
+        assert not m.light_on
+        assert m.events[-1].kind == "host_lost"
+
+
+def test_bad_inputs_exit_2(tmp_path):
+    r = run("upload", str(tmp_path / "missing.zip"), "--port", "loop://")
+    assert r.returncode == 2 and "error: archive not found" in r.stderr
+    r = run("mock-printer", "--faults", "flop=3")
+    assert r.returncode == 2 and "unknown fault item 'flop=3'" in r.stderr
+    r = run("print", str(tmp_path / "x.zip"), "--port", "/dev/does-not-exist")
+    assert r.returncode == 2
+
+
+def test_unopenable_port_exits_1(job):
+    r = run("upload", str(job), "--port", "/dev/does-not-exist")
+    assert r.returncode == 1 and "cannot open printer port" in r.stderr
+
+
+def test_mock_printer_command_prints_its_port(tmp_path):
+    p = subprocess.Popen([*DLPPREP, "mock-printer", "--storage", str(tmp_path),
+                          "--log", str(tmp_path / "log.json")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        port = p.stdout.readline().strip()
+        assert port.startswith("/dev/")
+        from dlpprep.printer.session import connect
+        from dlpprep.profiles import load_printer
+
+        s = connect(port, load_printer("generic-dlp-1080p").serial)
+        assert s.firmware["FIRMWARE_NAME"].startswith("dlpprep-mock")
+        s.link.command("M106 S255")
+        s.link.command("M106 S0")
+        s.close()
+    finally:
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=10)
+    assert p.returncode == 0, err
+    assert "1 exposures" in err and (tmp_path / "log.json").exists()
