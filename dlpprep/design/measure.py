@@ -190,6 +190,7 @@ def feature_line_samples(poly: TrigPolynomial, form: str, level: float, line: Fe
 
 def inscribed_sphere_diameter(
     poly: TrigPolynomial, form: str, level: float, phase: str, m: int = 48, fine: int = 128,
+    max_candidates: int = 4,
 ) -> float:
     """Diameter (mm, 1 mm cell) of the largest sphere inside the ``phase`` ("pore"|"strut").
 
@@ -205,9 +206,27 @@ def inscribed_sphere_diameter(
     w = m // 2
     padded = np.pad(mask, w, mode="wrap")
     dist = ndimage.distance_transform_edt(padded, sampling=1.0 / m)[w:-w, w:-w, w:-w]
-    k = np.unravel_index(int(np.argmax(dist)), dist.shape)
-    start = np.array([t[k[2]], t[k[1]], t[k[0]]])  # (x, y, z)
-    half = float(dist[k]) + 4.0 / m
+    # candidates: EDT peaks within 1.5 voxels of the maximum (the true sphere may sit at a
+    # slightly lower grid peak), distinct by more than 2 voxels; each refined, the best kept
+    peaks = (dist == ndimage.maximum_filter(dist, size=5, mode="wrap")) & (
+        dist >= dist.max() - 1.5 / m)
+    order = np.argsort(dist[peaks])[::-1]
+    cand = np.argwhere(peaks)[order]
+    chosen: list[np.ndarray] = []
+    for k in cand:
+        if all(np.abs(k - q).max() > 2 for q in chosen):
+            chosen.append(k)
+        if len(chosen) == max_candidates:
+            break
+    return 2.0 * max(_refine_sphere(poly, form, level, phase, np.array([t[k[2]], t[k[1]],
+                                    t[k[0]]]), float(dist[tuple(k)]), m, fine)
+                     for k in chosen)
+
+
+def _refine_sphere(poly: TrigPolynomial, form: str, level: float, phase: str,
+                   start: np.ndarray, r0: float, m: int, fine: int) -> float:
+    """Radius of the largest sphere near ``start`` against a local fine marching-cubes mesh."""
+    half = r0 + 4.0 / m
     n = int(math.ceil(2.0 * half * fine)) + 1
     lo = start - half
     ax = np.arange(n) / fine
@@ -229,7 +248,7 @@ def inscribed_sphere_diameter(
                        options={"xatol": 1e-6, "fatol": 1e-8, "maxiter": 2000, "initial_simplex":
                                 best + np.vstack([np.zeros(3), np.eye(3) * size])})
         best = res.x
-    return -2.0 * float(res.fun)
+    return -float(res.fun)
 
 
 def cell_plane_stack(poly: TrigPolynomial, form: str, level: float, t: np.ndarray) -> np.ndarray:
