@@ -123,6 +123,10 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
             f"design: C = {d.level_constant:.4f}, N = {d.period_coefficient_per_mm / math.pi:.4f}π"
             f" rad/mm, cell {d.cell_size_mm:.3f} mm, porosity {d.porosity:.4f}"
         )
+    if getattr(job.setup, "grade", None) is not None:  # graded: the range achieved
+        from dlpprep.design.grading import summary_line
+
+        lines.append(summary_line(job.setup.grade, job.design))
     if hasattr(job.setup, "summary_lines"):  # a build plate: volumes, pruning, islands
         lines += job.setup.summary_lines()
     for line in lines:

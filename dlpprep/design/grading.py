@@ -93,12 +93,17 @@ def make_grade(
 ) -> Grade:
     """Resolve a grade for a solved design; raises DesignError when an end is unreachable."""
     q, c = level_table(design, quantity)
+    lo_q, hi_q = q[0], q[-1]
+    cal = ARCHITECTURES[design.type]
+    if quantity == "porosity" and hasattr(cal, "porosity_range"):
+        p_lo, p_hi = cal.porosity_range()  # the printable range (both phases connected)
+        lo_q, hi_q = max(lo_q, p_lo), min(hi_q, p_hi)
     for v in values:
-        if not q[0] <= v <= q[-1]:
+        if not lo_q <= v <= hi_q:
             unit = "" if quantity == "porosity" else " µm"
             raise DesignError(
                 f"{quantity} {v:g}{unit} is not reachable at this cell size "
-                f"({q[0]:.3g}–{q[-1]:.3g}{unit})",
+                f"({lo_q:.3g}–{hi_q:.3g}{unit})",
                 field=f"scaffold.grade.{quantity}",
                 fix="narrow the grade or change the pore/strut that fixes the cell size",
             )
@@ -137,3 +142,16 @@ def solve_scaffold(sc, field_prefix: str = "scaffold") -> Design:
             "fixes the cell)", field=f"{field_prefix}.grade", fix="remove pore_um",
         )
     return design_scaffold(sc.type, mid, sc.strut_um, sc.porosity, sc.method, field_prefix)
+
+
+def summary_line(grade: Grade, design: Design) -> str:
+    """One line for the build summary: the range achieved at both ends of the grade."""
+    d = grade.to_dict(design)
+    a, b = d["ends"]
+    where = (f"along {d['along']}" if "along" in d
+             else f"over {d['from_surface_mm']:g} mm from the surface")
+    return (
+        f"grade: porosity {a['porosity']:.3f} → {b['porosity']:.3f} {where}; pore "
+        f"{a['pore_um']:.0f} → {b['pore_um']:.0f} µm, strut {a['strut_um']:.0f} → "
+        f"{b['strut_um']:.0f} µm, C {a['level_constant']:.4f} → {b['level_constant']:.4f}"
+    )

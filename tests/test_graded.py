@@ -1,0 +1,114 @@
+"""Graded scaffolds (scaffold.grade) and the inscribed-sphere pore definition."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from dlpprep.design import ARCHITECTURES, design_scaffold
+from dlpprep.design.measure import inscribed_sphere_diameter
+from dlpprep.design.spheres import pore_sphere_ratio
+from dlpprep.errors import DesignError
+from tests.conftest import run_cli, small_printer
+
+
+def _job(tmp_path, grade, obj=None, **scaffold):
+    return {
+        "name": "graded", "printer": "envisiontec-perfactory-p3-mini-multilens",
+        "printer_overrides": small_printer(200, 200, 25.0),
+        "object": obj or {"box": {"size_mm": [4, 4, 8]}},
+        "scaffold": {"type": "gyroid", "pore_um": 500, "grade": grade, **scaffold},
+        "layer_um": 50, "output": {"path": str(tmp_path / "g.zip")},
+    }
+
+
+def test_linear_porosity_grade_along_z_seen_by_inspect(write_job, tmp_path):
+    """Done-when: porosity 0.6 → 0.9 along z is visible in inspect's per-layer porosity."""
+    job = write_job(_job(tmp_path, {"porosity": [0.6, 0.9], "along": "z"}))
+    b = run_cli("build", job, "-q", "-j", "2", check=True)
+    assert "grade: porosity 0.600 → 0.900 along z" in b.stderr
+    p = run_cli("inspect", tmp_path / "g.zip", "--json", "--no-features", "-q", check=True)
+    por = np.array([v for v in json.loads(p.stdout)["layer_porosity"] if v is not None])
+    assert len(por) == 160
+    z = (np.arange(len(por)) + 0.5) / len(por)
+    slope, icpt = np.polyfit(z, por, 1)
+    assert icpt == pytest.approx(0.6, abs=0.03)
+    assert icpt + slope == pytest.approx(0.9, abs=0.03)
+    # every cell-thick band follows the line (the section porosity ripples within a cell)
+    band = len(por) // 8
+    means = por[: band * 8].reshape(8, band).mean(axis=1)
+    assert np.all(np.diff(means) > 0)
+    line = 0.6 + 0.3 * (np.arange(8) + 0.5) / 8
+    assert np.max(np.abs(means - line)) < 0.03
+
+
+def test_radial_grade_from_surface(write_job, tmp_path):
+    """Dense at the surface (porosity 0.5), open inside (0.85) beyond 1 mm depth; sampled at
+    mid-height, more than 1 mm from the caps (which are surface too)."""
+    job = write_job(_job(tmp_path, {"porosity": [0.5, 0.85], "from_surface_mm": 1.0},
+                         {"cylinder": {"diameter_mm": 4.8, "height_mm": 6}}))
+    run_cli("build", job, "-q", "-j", "1", check=True)
+    import zipfile
+
+    from PIL import Image
+
+    with zipfile.ZipFile(tmp_path / "g.zip") as z:
+        imgs = [np.asarray(Image.open(z.open(f"{k}.png"))) > 127 for k in range(50, 70)]
+    solid = np.mean(imgs, axis=0)
+    yy, xx = np.mgrid[0:200, 0:200]
+    r = np.hypot((xx + 0.5) * 0.025 - 2.5, (yy + 0.5) * 0.025 - 2.5)
+    core = 1 - solid[r < 1.1].mean()
+    rim = 1 - solid[(r > 1.95) & (r < 2.35)].mean()
+    assert core == pytest.approx(0.85, abs=0.05)
+    assert rim < 0.65 and rim > 0.4
+
+
+def test_grade_errors_are_one_line(write_job, tmp_path):
+    bad = _job(tmp_path, {"porosity": [0.6, 0.9], "along": "z", "from_surface_mm": 1})
+    p = run_cli("build", write_job(bad), "-q")
+    assert p.returncode == 2 and "exactly one of along" in p.stderr
+    bad = _job(tmp_path, {"porosity": [0.6, 0.99], "along": "z"})
+    p = run_cli("build", write_job(bad), "-q")
+    assert p.returncode == 2 and "scaffold.grade.porosity" in p.stderr
+    assert not (tmp_path / "g.zip").exists()
+    bad = _job(tmp_path, {"porosity": [0.6, 0.9], "along": "z"}, porosity=0.7)
+    p = run_cli("build", write_job(bad), "-q")
+    assert p.returncode == 2 and "exactly one of pore_um or strut_um" in p.stderr
+
+
+def test_pore_grade_keeps_the_cell(write_job, tmp_path):
+    from dlpprep.build import resolve
+    from dlpprep.job import parse_job
+
+    data = _job(tmp_path, {"pore_um": [400, 700], "along": "x"})
+    del data["scaffold"]["pore_um"]
+    data["scaffold"]["strut_um"] = 300
+    job = resolve(*parse_job(data))
+    ends = job.info()["grade"]["ends"]
+    assert ends[0]["pore_um"] == pytest.approx(400, abs=0.5)
+    assert ends[1]["pore_um"] == pytest.approx(700, abs=0.5)
+    # N fixed: pore + strut along [111] is √3π/N at both ends
+    span = math.sqrt(3) * math.pi / job.design.period_coefficient_per_mm * 1000
+    for e in ends:
+        assert e["pore_um"] + e["strut_um"] == pytest.approx(span, rel=1e-6)
+
+
+def test_inscribed_sphere_pore_definition():
+    d = design_scaffold("gyroid", pore_um=700, strut_um=200, pore_definition="inscribed_sphere")
+    assert d.pore_sphere_um == pytest.approx(700, rel=1e-9)
+    assert d.pore_um < 700 * 0.97  # the [111] chord reads ~6 % below the sphere here
+    # re-measure the sphere of the solved design (1 mm cell scaled by N): 700 µm within 0.3 %
+    sphere_1mm = inscribed_sphere_diameter(d.poly, "network", d.level_constant, "pore")
+    assert sphere_1mm * 2 * math.pi / d.period_coefficient_per_mm * 1000 == pytest.approx(
+        700, rel=3e-3)
+    # the table agrees with a fresh measurement at an untabulated level
+    c = -0.33
+    chord = ARCHITECTURES["gyroid"].sizes(c, 2 * math.pi, "exact")[0]
+    fresh = inscribed_sphere_diameter(d.poly, "network", c, "pore") / chord
+    assert float(pore_sphere_ratio("gyroid")(c)) == pytest.approx(fresh, abs=1e-3)
+    with pytest.raises(DesignError, match="not tabulated"):
+        design_scaffold("gyroid-sheet", pore_um=500, porosity=0.7,
+                        pore_definition="inscribed_sphere")
