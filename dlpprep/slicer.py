@@ -223,12 +223,13 @@ class Slicer:
         def sdf_at(x: np.ndarray, y: np.ndarray) -> np.ndarray:
             return np.broadcast_to(shape.layer_sdf(pl, z, x, y), hw).astype(np.float32)
 
-        # in-plane gradient by central differences a quarter pixel apart: local enough for
-        # the kinks of exact distance fields at edges and corners
-        dx, dy = 0.25 * px, 0.25 * py
+        # in-plane gradient by central differences between neighbouring pixels (the sampled
+        # field is all there is for a mesh); one sample a pixel
         sdf = sdf_at(xs, ys)
-        gx_o = (sdf_at(xs + dx, ys) - sdf_at(xs - dx, ys)) / np.float32(2 * dx)
-        gy_o = (sdf_at(xs, ys + dy) - sdf_at(xs, ys - dy)) / np.float32(2 * dy)
+        if min(hw) > 1:
+            gy_o, gx_o = np.gradient(sdf, np.float32(py), np.float32(px))
+        else:
+            gx_o = gy_o = np.zeros_like(sdf)
         cov = edge_coverage(sdf, gx_o, gy_o, px, py)
         if self.setup.design is None:
             return cov
@@ -301,21 +302,23 @@ def edge_coverage(
     The line is ``f + fx·dx + fy·dy = 0`` around the pixel centre; the exact area of a
     px × py rectangle on one side of a line is piecewise quadratic/linear in its offset.
     """
+    f = np.asarray(f, dtype=np.float32)
     a = np.abs(np.asarray(fx, dtype=np.float32)) * np.float32(px)  # change of f across pixel
     b = np.abs(np.asarray(fy, dtype=np.float32)) * np.float32(py)
-    hi_ = np.maximum(a, b)
-    lo_ = np.minimum(a, b)
-    span = hi_ + lo_
-    # s: how far the solid half-plane reaches into the pixel, 0..span (f's units)
-    s = -np.asarray(f, dtype=np.float32) + span * np.float32(0.5)
+    span = a + b
+    out = (f < 0).astype(np.float32)
+    partial = np.abs(f) < span * np.float32(0.5)  # the tangent line crosses the pixel
+    if not partial.any():
+        return out
+    # only crossed pixels need the area formula (a small fraction of a layer)
+    fp, ap, bp, sp = f[partial], a[partial], b[partial], span[partial]
+    hi_, lo_ = np.maximum(ap, bp), np.minimum(ap, bp)
+    s = sp * np.float32(0.5) - fp  # how far the solid half-plane reaches in, 0..span
     eps = np.float32(1e-12)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        two_ab = np.float32(2.0) * hi_ * lo_
-        corner = s * s / np.maximum(two_ab, eps)
-        middle = (s - lo_ * np.float32(0.5)) / np.maximum(hi_, eps)
-        far = np.float32(1.0) - (span - s) ** 2 / np.maximum(two_ab, eps)
-        area = np.where(s < lo_, corner, np.where(s < hi_, middle, far))
-    area = np.where(s <= 0, np.float32(0.0), np.where(s >= span, np.float32(1.0), area))
-    flat = span <= eps  # no gradient: decide by sign
-    area = np.where(flat, (np.asarray(f) < 0).astype(np.float32), area)
-    return np.clip(area, 0.0, 1.0).astype(np.float32)
+    two_ab = np.maximum(np.float32(2.0) * hi_ * lo_, eps)
+    corner = s * s / two_ab
+    middle = (s - lo_ * np.float32(0.5)) / np.maximum(hi_, eps)
+    far = np.float32(1.0) - (sp - s) ** 2 / two_ab
+    area = np.where(s < lo_, corner, np.where(s < hi_, middle, far))
+    out[partial] = np.clip(area, 0.0, 1.0)
+    return out
