@@ -75,7 +75,7 @@ def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
               help="treat print-readiness issues as errors (implies --check)")
 @click.option("--check/--no-check", "check", default=None,
               help="read the archive back for print-readiness checks (islands, empty layers, "
-                   "cure depth); default: on for jobs under about 100 full-HD layers")
+                   "cure depth); default: on for jobs under about 150 full-HD layers")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
     """Slice JOB_FILE into a print archive (ChiTuBox zip, SL1 or PNG folder)."""
@@ -144,7 +144,7 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
 
 # read-back checks cost ~15 ms per full-HD layer (decode + labelling), several times the
 # rendering; above this budget they run only when asked for
-CHECK_BUDGET_PIXEL_LAYERS = 100 * 1920 * 1080
+CHECK_BUDGET_PIXEL_LAYERS = 150 * 1920 * 1080
 
 
 def _pixel_layers(job) -> int:
