@@ -91,7 +91,7 @@ def test_surface_area_matches_marching_cubes_reference(c):
 
 
 def test_surface_area_converges_to_nodal_gyroid_value():
-    """C = 0: S/V of the nodal gyroid is 3.09 per cell edge (measured: 3.0918 at 201³, 3.0916
+    """C = 0: S/V of the nodal gyroid is 3.09 per cell edge (measured: 3.0918 at 201³, 3.0917
     at 749³); marching cubes converges from above as O(h²)."""
     _, a101, _ = mesh_measures(GYROID, "network", 0.0, 101)
     _, a201, _ = mesh_measures(GYROID, "network", 0.0, 201, slab=64)
