@@ -14,7 +14,7 @@ from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
 from dlpprep.design.tpms import GYROID, separable_layer
 from dlpprep.placement import orientation_matrix, place, rotation_matrix
 from dlpprep.profiles import load_printer
-from dlpprep.slicer import ImplicitShape, SliceSetup, Slicer, edge_coverage
+from dlpprep.slicer import ImplicitShape, Slicer, SliceSetup, edge_coverage
 
 from .conftest import small_printer
 
