@@ -8,22 +8,11 @@ import sys
 
 import click
 import yaml
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 from rich.table import Table
 
+from dlpprep.console import counted_bar, err_console, out_console
 from dlpprep.design import ARCHITECTURES, design_scaffold
 from dlpprep.errors import DlpprepError
-
-err_console = Console(stderr=True, highlight=False)
-out_console = Console(highlight=False)
 
 
 def _human_bytes(n: float) -> str:
@@ -97,17 +86,7 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
     )
     for w in job.warnings:
         err_console.print(f"[yellow]warning:[/] {w}")
-    with Progress(
-        TextColumn("slicing"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("layers"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        disable=quiet,
-        transient=False,
-    ) as bar:
+    with counted_bar("slicing", "layers", quiet=quiet) as bar:
         task = bar.add_task("slice", total=job.layer_count)
         result = run_build(job, jobs, lambda done, total: bar.update(task, completed=done))
     rate = result.layers / result.seconds if result.seconds > 0 else float("inf")

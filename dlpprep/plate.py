@@ -30,7 +30,7 @@ from dlpprep.islands import Island, classify_layer, prune_layer, summary_lines
 from dlpprep.packing import Footprint, pack
 from dlpprep.placement import Placement, orientation_matrix, place
 from dlpprep.profiles import PrinterProfile
-from dlpprep.slicer import Slicer, SliceSetup
+from dlpprep.slicer import Slicer, SliceSetup, frame_image
 from dlpprep.supports import SupportParams, Supports, plan_supports
 
 Rect = tuple[int, int, int, int]  # (row0, row1, col0, col1), before mirroring
@@ -317,14 +317,7 @@ class PlateSlicer:
 
     def layer(self, k: int) -> np.ndarray:
         """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""
-        img = np.zeros((self.height, self.width), dtype=np.uint8)
-        img[self.r0 : self.r1, self.c0 : self.c1] = self.window_mask(k)
-        pj = self.setup.printer.projector
-        if pj.mirror_x:
-            img = img[:, ::-1]
-        if pj.mirror_y:
-            img = img[::-1, :]
-        return img
+        return frame_image(self.setup.printer, self.window, self.window_mask(k))
 
 
 # ---------------------------------------------------------------------- from the job file

@@ -191,7 +191,7 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from dlpprep.build import resolve
-    from dlpprep.commands import err_console
+    from dlpprep.console import err_console
     from dlpprep.job import load_job
     from dlpprep.slicer import SliceSetup
 

@@ -284,14 +284,24 @@ class Slicer:
 
     def layer(self, k: int) -> np.ndarray:
         """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""
-        img = np.zeros((self.height, self.width), dtype=np.uint8)
-        img[self.r0 : self.r1, self.c0 : self.c1] = self.window_mask(k)
-        pj = self.setup.printer.projector
-        if pj.mirror_x:
-            img = img[:, ::-1]
-        if pj.mirror_y:
-            img = img[::-1, :]
-        return img
+        return frame_image(self.setup.printer, self.window, self.window_mask(k))
+
+
+def frame_image(
+    printer: PrinterProfile, window: tuple[int, int, int, int], mask: np.ndarray
+) -> np.ndarray:
+    """The full projector frame with ``mask`` at ``window`` (row0, row1, col0, col1), black
+    elsewhere, then the profile's mirror (a view: no copy)."""
+    rx, ry = printer.resolution
+    r0, r1, c0, c1 = window
+    img = np.zeros((ry, rx), dtype=np.uint8)
+    img[r0:r1, c0:c1] = mask
+    pj = printer.projector
+    if pj.mirror_x:
+        img = img[:, ::-1]
+    if pj.mirror_y:
+        img = img[::-1, :]
+    return img
 
 
 def edge_coverage(

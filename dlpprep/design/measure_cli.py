@@ -6,22 +6,11 @@ import json
 import math
 
 import click
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 from rich.table import Table
 
+from dlpprep.console import counted_bar, err_console, out_console
 from dlpprep.design.architecture import ARCHITECTURES
 from dlpprep.errors import DlpprepError
-
-err_console = Console(stderr=True, highlight=False)
-out_console = Console(highlight=False)
 
 
 @click.command()
@@ -53,16 +42,7 @@ def measure(type_, grid, c_min, c_max, steps, slab, no_spheres, plot_path, as_js
             raise DlpprepError(f"level {c:g} is outside {type_}'s usable range {lo:g} < C < {hi:g}",
                                field="--c-min/--c-max", fix="narrow the sweep")
     rows = []
-    with Progress(
-        TextColumn("measuring {task.fields[what]}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("z slices"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        disable=quiet,
-    ) as bar:
+    with counted_bar("measuring {task.fields[what]}", "z slices", quiet=quiet) as bar:
         task = bar.add_task("m", total=len(levels) * (grid - 1), what="")
         for c in levels:
             bar.update(task, what=f"{type_} C = {c:+.3f} on {grid}³")

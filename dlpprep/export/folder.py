@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 from dlpprep.errors import ArchiveError
-from dlpprep.export.chitubox import ChituboxZipWriter, layer_name
+from dlpprep.export.chitubox import ChituboxZipWriter, layer_name, run_gcode
 from dlpprep.export.common import ArchiveMeta, ArchiveTotals, dlpprep_json
 
 
@@ -32,7 +32,7 @@ class PngFolderWriter(ChituboxZipWriter):
 
     def finish(self, totals: ArchiveTotals) -> Path:
         (self.tmp / "preview.png").write_bytes(totals.preview_png)
-        (self.tmp / "run.gcode").write_text(self.gcode(totals), encoding="ascii")
+        (self.tmp / "run.gcode").write_text(run_gcode(self.meta, totals), encoding="ascii")
         (self.tmp / "dlpprep.json").write_bytes(dlpprep_json(self.meta, totals, self.format))
         self.tmp.chmod(0o755)
         if self.path.exists():

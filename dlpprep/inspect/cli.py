@@ -5,14 +5,11 @@ from __future__ import annotations
 import json
 
 import click
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
+from dlpprep.console import err_console, out_console
 from dlpprep.errors import DlpprepError
-
-err_console = Console(stderr=True, highlight=False)
-out_console = Console(highlight=False)
 
 
 @click.command()

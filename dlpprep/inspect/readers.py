@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from dlpprep.errors import ArchiveError
+from dlpprep.export.chitubox import parse_header  # the same rule a strict reader applies
 
 try:  # ISA-L inflates the same zlib streams several times faster
     from isal.isal_zlib import decompress as _inflate
@@ -172,17 +173,6 @@ def _dlpprep_json(names: set[str], read) -> dict[str, Any] | None:
 _M6054 = re.compile(r'M6054\s*"?([^";\s]+)"?')
 _M106 = re.compile(r"M106\s+S(\d+(?:\.\d*)?)")
 _G4 = re.compile(r"G4\s+(?:P(\d+(?:\.\d*)?)|S(\d+(?:\.\d*)?))")
-
-
-def parse_header(gcode: str) -> dict[str, str]:
-    """``;key:value`` lines before the first other line (as strict readers stop there)."""
-    out: dict[str, str] = {}
-    for line in gcode.splitlines():
-        if not line.startswith(";") or ":" not in line:
-            break
-        key, _, value = line[1:].partition(":")
-        out[key.strip()] = value.strip()
-    return out
 
 
 def parse_gcode_layers(gcode: str) -> list[tuple[str, float, float | None]]:

@@ -13,6 +13,11 @@ from pathlib import Path
 
 from PIL import Image
 
+from dlpprep.export.chitubox import run_gcode
+from dlpprep.export.common import ArchiveMeta, ArchiveTotals
+from dlpprep.exposure import ExposurePlan
+from dlpprep.profiles import load_printer
+
 
 def _png(value: int) -> bytes:
     buf = io.BytesIO()
@@ -32,45 +37,15 @@ def job_gcode(
     retract_speed: float = 150.0,
     wait_s: float = 1.0,
 ) -> str:
-    """``run.gcode`` text for a ``layers``-layer job in the ChiTuBox layout."""
-    lines = [
-        ";fileName:synthetic",
-        ";machineType:dlpprep synthetic",
-        f";layerHeight:{layer_mm}",
-        f";normalExposureTime:{exposure_s}",
-        f";bottomLayExposureTime:{burn_in_s}",
-        f";bottomLayCount:{burn_in_layers}",
-        f";totalLayer:{layers}",
-        "",
-        ";START_GCODE_BEGIN",
-        "G21;units mm",
-        "G90;absolute positioning",
-        "M17;motors on",
-        "M106 S0;light off",
-        "G28 Z0;home platform",
-        ";START_GCODE_END",
-        "",
-    ]
-    for k in range(layers):
-        z = (k + 1) * layer_mm
-        t = burn_in_s if k < burn_in_layers else exposure_s
-        lines += [
-            f";LAYER_START:{k}",
-            f";currPos:{z:.3f}",
-            f'M6054 "{k + 1}.png";show layer image',
-            f"G0 Z{z + lift_mm:.3f} F{lift_speed:g};lift",
-            f"G0 Z{z:.3f} F{retract_speed:g};retract",
-            f"G4 P{round(wait_s * 1000)};wait before exposure",
-            "M106 S255;light on",
-            f"G4 P{round(t * 1000)};exposure",
-            "M106 S0;light off",
-            ";LAYER_END",
-            "",
-        ]
-    top = layers * layer_mm + lift_mm
-    lines += [";END_GCODE_BEGIN", "M106 S0;light off", f"G0 Z{top:.3f} F{lift_speed:g}",
-              "M18;motors off", ";END_GCODE_END", ""]
-    return "\n".join(lines)
+    """``run.gcode`` for a ``layers``-layer job, written by the ChiTuBox writer's own code."""
+    printer = load_printer(
+        "generic-dlp-1080p",
+        {"motion": {"lift_mm": lift_mm, "lift_speed_mm_min": lift_speed,
+                    "retract_speed_mm_min": retract_speed, "wait_before_exposure_s": wait_s}},
+    )
+    plan = ExposurePlan(exposure_s, burn_in_layers, burn_in_s)
+    meta = ArchiveMeta("synthetic", printer, layer_mm, layers, plan)
+    return run_gcode(meta, ArchiveTotals(0.0, 0.0, b"", []))
 
 
 def write_archive(
