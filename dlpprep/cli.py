@@ -14,25 +14,32 @@ import click
 from dlpprep import __version__
 from dlpprep.errors import DlpprepError
 
-# (module, attribute) of each subcommand, imported only when the group is built
-_COMMANDS: list[tuple[str, str]] = [
-    ("dlpprep.commands", "design"),
-    ("dlpprep.commands", "build"),
-    ("dlpprep.commands", "profiles"),
-]
-# registered only if their module is present (parts of the tool built separately)
-_OPTIONAL_COMMANDS: list[tuple[str, str]] = [
-    ("dlpprep.inspect.cli", "inspect"),
-    ("dlpprep.printer.cli", "upload"),
-    ("dlpprep.printer.cli", "print_job"),
-    ("dlpprep.printer.cli", "mock_printer"),
-    ("dlpprep.design.measure_cli", "measure"),
-    ("dlpprep.preview", "preview"),
-]
+# command name → (module, attribute); a module is imported only when its command runs (or for
+# --help), so `dlpprep build` does not pay for scipy.ndimage, matplotlib or pyserial
+_COMMANDS: dict[str, tuple[str, str]] = {
+    "design": ("dlpprep.commands", "design"),
+    "build": ("dlpprep.commands", "build"),
+    "profiles": ("dlpprep.commands", "profiles"),
+    "inspect": ("dlpprep.inspect.cli", "inspect"),
+    "preview": ("dlpprep.preview", "preview"),
+    "measure": ("dlpprep.design.measure_cli", "measure"),
+    "upload": ("dlpprep.printer.cli", "upload"),
+    "print": ("dlpprep.printer.cli", "print_job"),
+    "mock-printer": ("dlpprep.printer.cli", "mock_printer"),
+}
 
 
 class _Group(click.Group):
-    """A group that prints DlpprepError as one line and exits with its code, no traceback."""
+    """Subcommands imported lazily; DlpprepError printed as one line with its exit code."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(_COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in _COMMANDS:
+            return None
+        module, attr = _COMMANDS[name]
+        return getattr(importlib.import_module(module), attr)
 
     def invoke(self, ctx: click.Context):
         try:
@@ -49,22 +56,6 @@ class _Group(click.Group):
 @click.version_option(__version__, prog_name="dlpprep")
 def cli() -> None:
     """Porous scaffold designs sliced directly into DLP print jobs."""
-
-
-def _register() -> None:
-    for module, attr in _COMMANDS:
-        cli.add_command(getattr(importlib.import_module(module), attr))
-    for module, attr in _OPTIONAL_COMMANDS:
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as e:
-            if e.name and module.startswith(e.name):
-                continue
-            raise
-        cli.add_command(getattr(mod, attr))
-
-
-_register()
 
 
 def main() -> None:

@@ -21,7 +21,13 @@ from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+
+
+def _ndimage():
+    """scipy.ndimage, imported on first use (it costs ~0.3 s of every CLI start otherwise)."""
+    from scipy import ndimage
+
+    return ndimage
 
 SPECK_PX = 3
 EIGHT = np.ones((3, 3), dtype=bool)
@@ -39,7 +45,7 @@ class Island:
 
 def unsupported(cur: np.ndarray, prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """Labels of ``cur`` (8-connected) and the ids of components with no pixel over ``prev``."""
-    labels, n = ndimage.label(cur, structure=EIGHT)
+    labels, n = _ndimage().label(cur, structure=EIGHT)
     if n == 0:
         return labels, np.zeros(0, dtype=np.int64)
     if prev is None:
@@ -88,7 +94,7 @@ def classify_layer(
         new_env = np.zeros(elab.max() + 1, dtype=bool)
         new_env[eids] = True
         new_env = new_env[elab]
-    objs = ndimage.find_objects(labels)
+    objs = _ndimage().find_objects(labels)
     out = []
     for i in ids:
         sl = objs[i - 1]

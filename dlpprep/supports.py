@@ -19,11 +19,16 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from dlpprep.design.architecture import Design
 from dlpprep.placement import Placement
 
+
+def _ndimage():
+    """scipy.ndimage, imported on first use (it costs ~0.3 s of every CLI start otherwise)."""
+    from scipy import ndimage
+
+    return ndimage
 
 @dataclass(frozen=True)
 class SupportParams:
@@ -162,7 +167,7 @@ def plan_supports(
         overhang = finite & np.isfinite(slope) & (
             sin_theta > math.sin(math.radians(params.angle_deg))
         )
-    lowest = finite & (h <= ndimage.minimum_filter(np.where(finite, h, np.inf), size=3,
+    lowest = finite & (h <= _ndimage().minimum_filter(np.where(finite, h, np.inf), size=3,
                                                    mode="constant", cval=np.inf) + 1e-9)
     # keep pillars within the footprint
     rr = params.diameter_mm / 2

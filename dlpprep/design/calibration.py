@@ -31,16 +31,29 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
-from scipy.optimize import brentq
+
+if TYPE_CHECKING:  # scipy costs ~0.6 s to import: loaded only when a table is built
+    from scipy.interpolate import PchipInterpolator
 
 from dlpprep.design.tpms import GYROID, IWP, NEOVIUS, SCHWARZ_D, SCHWARZ_P, TrigPolynomial
 
 FieldForm = Literal["network", "sheet"]
 
+
+
+def _brentq(*args, **kwargs) -> float:
+    from scipy.optimize import brentq
+
+    return brentq(*args, **kwargs)
+
+
+def _pchip(*args, **kwargs) -> PchipInterpolator:
+    from scipy.interpolate import PchipInterpolator
+
+    return PchipInterpolator(*args, **kwargs)
 
 def apply_field(g: np.ndarray, level: float | np.ndarray, form: str) -> np.ndarray:
     """The scaffold field from g, negative in the solid: ``g − C`` or ``|g| − t``."""
@@ -208,7 +221,7 @@ class NumericCalibration:
         roots = []
         for i in idx:
             lo = s[i]
-            roots.append(brentq(self._line_f, lo, lo + step, args=(level,), xtol=1e-13))
+            roots.append(_brentq(self._line_f, lo, lo + step, args=(level,), xtol=1e-13))
         roots = np.array(roots)
         lengths = np.diff(np.append(roots, roots[0] + 2.0 * math.pi))
         # the run starting at root j is solid if the sample after it is
@@ -239,7 +252,7 @@ class NumericCalibration:
         por = 1.0 - solid_fraction_curve(h, levels)
         if not np.all(np.diff(por) < 0):
             raise RuntimeError(f"{self.name}: porosity table is not strictly decreasing")
-        return (PchipInterpolator(levels, por), PchipInterpolator(por[::-1], levels[::-1]),
+        return (_pchip(levels, por), _pchip(por[::-1], levels[::-1]),
                 levels, por)
 
     def porosity_range(self) -> tuple[float, float]:
@@ -261,7 +274,7 @@ class NumericCalibration:
         lo, hi = self.level_range
         a, b = max(lo, c - 0.05), min(hi, c + 0.05)
         if (interp(a) - porosity) * (interp(b) - porosity) < 0:
-            c = brentq(lambda x: float(interp(x)) - porosity, a, b, xtol=1e-12)
+            c = _brentq(lambda x: float(interp(x)) - porosity, a, b, xtol=1e-12)
         return c
 
     def level_from_sizes(self, pore_mm: float, strut_mm: float, method: str = "exact") -> float:
@@ -270,7 +283,7 @@ class NumericCalibration:
         r_lo, r_hi = self.ratio(lo), self.ratio(hi)  # ratio decreases with the level
         if not r_hi <= xi <= r_lo:
             return math.nan
-        return brentq(lambda c: self.ratio(c) - xi, lo, hi, xtol=1e-12)
+        return _brentq(lambda c: self.ratio(c) - xi, lo, hi, xtol=1e-12)
 
     def n_from_pore(self, c: float, pore_mm: float, method: str = "exact") -> float:
         return self.chords_reduced(float(c))[0] / pore_mm

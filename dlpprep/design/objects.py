@@ -12,6 +12,15 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def _all_of(*conds: np.ndarray) -> np.ndarray:
+    """Logical and of broadcastable masks, smallest first: a layer's (1, W), (H, 1) and scalar
+    tests then cost one full-size pass instead of one per test."""
+    out, *rest = sorted(conds, key=np.size)
+    for c in rest:
+        out = out & c
+    return out
+
+
 @dataclass(frozen=True)
 class Box:
     size_mm: tuple[float, float, float]
@@ -29,7 +38,7 @@ class Box:
     def inside(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         """sdf < 0 without the distance: three comparisons, broadcast only at the end."""
         hx, hy, hz = (s / 2.0 for s in self.size_mm)
-        return (np.abs(x) < hx) & (np.abs(y) < hy) & (np.abs(z) < hz)
+        return _all_of((np.abs(x) < hx), (np.abs(y) < hy), (np.abs(z) < hz))
 
     def half_extent(self, rotation: np.ndarray) -> np.ndarray:
         return np.abs(rotation) @ (np.asarray(self.size_mm, dtype=float) / 2.0)
@@ -72,7 +81,8 @@ class Cylinder:
         return outside + np.minimum(np.maximum(dr, dz), 0.0)
 
     def inside(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-        return (x * x + y * y < (self.diameter_mm / 2.0) ** 2) & (np.abs(z) < self.height_mm / 2)
+        r2 = (self.diameter_mm / 2.0) ** 2
+        return _all_of(x * x + y * y < r2, np.abs(z) < self.height_mm / 2.0)
 
     def half_extent(self, rotation: np.ndarray) -> np.ndarray:
         axis = rotation[:, 2]
