@@ -65,6 +65,13 @@ class ImplicitShape:
         """``layer_sdf < 0`` without computing distances (the binary-mask path)."""
         return self.obj.inside(*self._coords(placement, z, xs, ys))
 
+    def points_sdf(
+        self, placement: Placement, z: float, x: np.ndarray, y: np.ndarray
+    ) -> np.ndarray:
+        """Signed distance at build points (x[i], y[i]) of height z (1-D arrays)."""
+        a, b, c = placement.layer_affine(z)  # python floats keep float32 points float32
+        return self.obj.sdf(*(float(a[k]) * x + float(b[k]) * y + float(c[k]) for k in range(3)))
+
     @staticmethod
     def _coords(placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray) -> list:
         a, b, c = placement.layer_affine(z)
@@ -73,8 +80,9 @@ class ImplicitShape:
 
 def _affine_grid(a: float, b: float, c: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """``a·x + b·y + c`` shaped (1, W), (H, 1) or (H, W): only what varies is stored."""
+    a, b, c = float(a), float(b), float(c)  # python floats keep the dtype of xs and ys
     if a == 0.0 and b == 0.0:
-        return np.full((1, 1), c)
+        return np.full((1, 1), c, dtype=np.result_type(xs, ys))
     if b == 0.0:
         return (a * xs + c)[None, :]
     if a == 0.0:
@@ -148,6 +156,8 @@ class Slicer:
         sep = separable_layer(
             d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=derivatives
         )
+        if derivatives == "sparse":
+            return self._lattice_sparse(sep, z, xs, ys)
         g = sep.value()
         level = np.float32(d.level_constant) if s.grade is None else self._graded_level(z, xs, ys)
         sheet = d.field_form == "sheet"  # |g| − t: a wall around the zero surface
@@ -162,6 +172,36 @@ class Slicer:
                 gy *= sign
             return g, gx, gy
         return g
+
+    def _lattice_sparse(self, sep, z: float, xs: np.ndarray, ys: np.ndarray):
+        """The field on the grid, a bound on half its change across a pixel, and its x/y
+        derivatives at given flat indices only (anti-aliasing needs them near edges alone)."""
+        s, d = self.setup, self.setup.design
+        g = sep.value()
+        raw_at = None
+        sheet = d.field_form == "sheet"
+        if sheet:
+            raw = g.copy()
+            raw_at = raw.ravel().__getitem__
+            np.abs(g, out=g)
+        g -= np.float32(d.level_constant) if s.grade is None else self._graded_level(z, xs, ys)
+        u, v, du, dv = sep.u, sep.v, sep.du, sep.dv
+        gx_max = float((np.abs(u).max(axis=0) * np.abs(dv).max(axis=1)).sum())
+        gy_max = float((np.abs(du).max(axis=0) * np.abs(v).max(axis=1)).sum())
+        half_bound = 0.5 * (gx_max * self.px + gy_max * self.py)
+
+        # the derivative fields as two more small matrix products (cheaper than gathering
+        # the factors per pixel), read only where needed
+        gx_full, gy_full = sep.grad_xy()
+
+        def grad_at(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            gx, gy = gx_full.ravel()[idx], gy_full.ravel()[idx]
+            if raw_at is not None:
+                sign = np.sign(raw_at(idx))
+                gx, gy = gx * sign, gy * sign
+            return gx.astype(np.float32, copy=False), gy.astype(np.float32, copy=False)
+
+        return g, half_bound, grad_at
 
     def _graded_level(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """Level constant of a graded design on the grid: (1, 1) per layer, else (H, W)-ish."""
@@ -219,34 +259,87 @@ class Slicer:
         """Coverage in [0, 1] per pixel from the fields and their gradients (one sample each)."""
         xs, ys, px, py = self.xs, self.ys, self.px, self.py
         shape, pl, hw = self.setup.shape, self.setup.placement, (len(self.ys), len(self.xs))
-
-        def sdf_at(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-            return np.broadcast_to(shape.layer_sdf(pl, z, x, y), hw).astype(np.float32)
-
-        # in-plane gradient by central differences between neighbouring pixels (the sampled
-        # field is all there is for a mesh); one sample a pixel
-        sdf = sdf_at(xs, ys)
-        if min(hw) > 1:
-            gy_o, gx_o = np.gradient(sdf, np.float32(py), np.float32(px))
+        implicit = isinstance(shape, ImplicitShape)
+        if self.setup.design is None or not implicit:
+            cross_o = np.zeros(hw, dtype=bool)
+            if implicit:  # |∇sdf| ≤ ~1: only pixels within a pixel of the edge need work
+                sdf = np.asarray(np.broadcast_to(
+                    shape.layer_sdf(pl, z, xs.astype(np.float32), ys.astype(np.float32)), hw
+                ), dtype=np.float32)
+                cov, gx_o, gy_o = _sparse_coverage(sdf, px, py, cross_o)
+            else:  # a sampled field (mesh): differences everywhere
+                sdf = np.asarray(np.broadcast_to(shape.layer_sdf(pl, z, xs, ys), hw),
+                                 dtype=np.float32)
+                gx_o, gy_o = _central_differences(sdf, px, py)
+                cov = edge_coverage(sdf, gx_o, gy_o, px, py, crossed=cross_o)
+            if self.setup.design is None:
+                return cov
+            g, gx, gy = self.lattice_value(z, xs, ys, derivatives=True)
+            cross_g = np.empty(hw, dtype=bool)
+            cov_g = edge_coverage(g, gx, gy, px, py, crossed=cross_g)
+            if skin is not None:  # skin pixels are solid wherever the object covers them
+                cov_g[skin] = 1.0
+                cross_g &= ~skin
+            out = cov * cov_g
+            both = np.flatnonzero(cross_o & cross_g)
+            sdf_b, ox_b, oy_b = sdf.ravel()[both], gx_o.ravel()[both], gy_o.ravel()[both]
+            gx_b, gy_b = gx.ravel()[both], gy.ravel()[both]
         else:
-            gx_o = gy_o = np.zeros_like(sdf)
-        cov = edge_coverage(sdf, gx_o, gy_o, px, py)
-        if self.setup.design is None:
-            return cov
-        g, gx, gy = self.lattice_value(z, xs, ys, derivatives=True)
-        cov_g = edge_coverage(g, gx, gy, px, py)
-        if skin is not None:  # skin pixels are solid wherever the object covers them
-            cov_g[skin] = 1.0
-        both = (cov > 0) & (cov < 1) & (cov_g > 0) & (cov_g < 1)
-        out = cov * cov_g
-        if both.any():  # a strut meets the wall inside the pixel: intersect the two tangent
+            # lattice first; the object only matters where the lattice has some solid (a
+            # porous layer is mostly void), so it is evaluated at those pixels alone, with its
+            # gradient from exact differences a quarter pixel apart
+            g, half_bound, grad_at = self.lattice_value(z, xs, ys, derivatives="sparse")
+            out = np.less(g, 0).view(np.uint8).astype(np.float32)
+            # only pixels with |g| under the bound on half its change across a pixel can be
+            # crossed by the surface: derivatives and area there alone
+            cand = np.flatnonzero(np.abs(g) < np.float32(half_bound))
+            gxc, gyc = grad_at(cand)
+            gc = g.ravel()[cand]
+            hit = np.abs(gc) < (np.abs(gxc) * np.float32(0.5 * px)
+                                + np.abs(gyc) * np.float32(0.5 * py))
+            cand, gc, gxc, gyc = cand[hit], gc[hit], gxc[hit], gyc[hit]
+            out.ravel()[cand] = _pixel_area(gc, gxc, gyc, px, py)
+            cross_g = np.zeros(hw, dtype=bool)
+            cross_g.ravel()[cand] = True
+            if skin is not None:
+                out[skin] = 1.0
+                cross_g &= ~skin
+            # away from the wall the object is its inside test; the wall can cross only
+            # pixels whose 8 neighbours do not all agree with them
+            inside = np.ascontiguousarray(self.object_inside(z, xs, ys))
+            idx = np.flatnonzero(_sign_band(inside) & (out > 0))
+            lattice_cov = out.ravel()[idx]
+            out *= inside
+            i, j = np.divmod(idx, hw[1])
+            x, y = xs[j].astype(np.float32), ys[i].astype(np.float32)
+            sdf_p = shape.points_sdf(pl, z, x, y).astype(np.float32)
+            cov_o = (sdf_p < 0).astype(np.float32)
+            near = np.flatnonzero(np.abs(sdf_p) < np.float32(px + py))
+            xn, yn = xs[j[near]], ys[i[near]]
+            dx, dy = 0.25 * px, 0.25 * py
+            ox = np.zeros_like(sdf_p)
+            oy = np.zeros_like(sdf_p)
+            ox[near] = (shape.points_sdf(pl, z, xn + dx, yn)
+                        - shape.points_sdf(pl, z, xn - dx, yn)) / (2 * dx)
+            oy[near] = (shape.points_sdf(pl, z, xn, yn + dy)
+                        - shape.points_sdf(pl, z, xn, yn - dy)) / (2 * dy)
+            half = np.abs(ox) * np.float32(0.5 * px) + np.abs(oy) * np.float32(0.5 * py)
+            crossed = np.abs(sdf_p) < half
+            cov_o[crossed] = _pixel_area(sdf_p[crossed], ox[crossed], oy[crossed], px, py)
+            out.ravel()[idx] = lattice_cov * cov_o
+            sel = crossed & cross_g.ravel()[idx]
+            both = idx[sel]
+            sdf_b, ox_b, oy_b = sdf_p[sel], ox[sel], oy[sel]
+            gx_b, gy_b = grad_at(both)
+        if both.size:  # a strut meets the wall inside the pixel: intersect the two tangent
             # half-planes on an 8×8 sub-grid of the pixel (cheap: only these pixels, linear)
             off = ((np.arange(8) + 0.5) / 8 - 0.5).astype(np.float32)
-            ox = np.tile(off, 8)[None, :] * np.float32(px)
-            oy = np.repeat(off, 8)[None, :] * np.float32(py)
-            ia = (sdf[both][:, None] + gx_o[both][:, None] * ox + gy_o[both][:, None] * oy) < 0
-            ib = (g[both][:, None] + gx[both][:, None] * ox + gy[both][:, None] * oy) < 0
-            out[both] = (ia & ib).mean(axis=1)
+            sx = np.tile(off, 8)[None, :] * np.float32(px)
+            sy = np.repeat(off, 8)[None, :] * np.float32(py)
+            gb = g.ravel()[both]
+            ia = (sdf_b[:, None] + ox_b[:, None] * sx + oy_b[:, None] * sy) < 0
+            ib = (gb[:, None] + gx_b[:, None] * sx + gy_b[:, None] * sy) < 0
+            out.ravel()[both] = (ia & ib).mean(axis=1)
         return out
 
     def _coverage_supersample(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
@@ -287,6 +380,76 @@ class Slicer:
         return frame_image(self.setup.printer, self.window, self.window_mask(k))
 
 
+def _sign_band(inside: np.ndarray) -> np.ndarray:
+    """Pixels that differ from one of their 8 neighbours: where an edge can cross a pixel."""
+    band = np.zeros_like(inside)
+    h, w = inside.shape
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):  # each pair of neighbours once
+        ca = slice(0, w - dc) if dc >= 0 else slice(-dc, w)  # columns of the first pixel
+        cb = slice(dc, w) if dc >= 0 else slice(0, w + dc)  # ... and of its neighbour
+        diff = inside[: h - dr, ca] != inside[dr:, cb]
+        band[: h - dr, ca] |= diff
+        band[dr:, cb] |= diff
+    return band
+
+
+def _sparse_coverage(
+    sdf: np.ndarray, px: float, py: float, crossed: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coverage of a distance-like field, computed only within a pixel of its zero level.
+
+    Returns coverage and the (zero elsewhere) in-plane gradient by central differences;
+    sets ``crossed`` where the tangent line crosses the pixel.
+    """
+    h, w = sdf.shape
+    cov = np.less(sdf, 0).view(np.uint8).astype(np.float32)
+    gx = np.zeros_like(sdf)
+    gy = np.zeros_like(sdf)
+    tmp = np.abs(sdf)
+    idx = np.flatnonzero(tmp < np.float32(px + py))
+    if idx.size == 0:
+        return cov, gx, gy
+    i, j = np.divmod(idx, w)
+    jl, jr = np.maximum(j - 1, 0), np.minimum(j + 1, w - 1)
+    il, ir = np.maximum(i - 1, 0), np.minimum(i + 1, h - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fx = (sdf[i, jr] - sdf[i, jl]) / ((jr - jl) * np.float32(px))
+        fy = (sdf[ir, j] - sdf[il, j]) / ((ir - il) * np.float32(py))
+    fx = np.nan_to_num(fx, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+    fy = np.nan_to_num(fy, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+    f = sdf.ravel()[idx]
+    half = np.abs(fx) * np.float32(0.5 * px) + np.abs(fy) * np.float32(0.5 * py)
+    hit = np.abs(f) < half
+    idx, f, fx, fy = idx[hit], f[hit], fx[hit], fy[hit]
+    cov.ravel()[idx] = _pixel_area(f, fx, fy, px, py)
+    gx.ravel()[idx] = fx
+    gy.ravel()[idx] = fy
+    crossed.ravel()[idx] = True
+    return cov, gx, gy
+
+
+def _central_differences(f: np.ndarray, px: float, py: float) -> tuple[np.ndarray, np.ndarray]:
+    """(∂f/∂x, ∂f/∂y) per mm: central inside, one-sided at the window's edges."""
+    gx = np.empty_like(f)
+    gy = np.empty_like(f)
+    h, w = f.shape
+    if w > 1:
+        np.subtract(f[:, 2:], f[:, :-2], out=gx[:, 1:-1])
+        gx[:, 1:-1] *= np.float32(0.5 / px)
+        gx[:, 0] = (f[:, 1] - f[:, 0]) / np.float32(px)
+        gx[:, -1] = (f[:, -1] - f[:, -2]) / np.float32(px)
+    else:
+        gx[:] = 0
+    if h > 1:
+        np.subtract(f[2:], f[:-2], out=gy[1:-1])
+        gy[1:-1] *= np.float32(0.5 / py)
+        gy[0] = (f[1] - f[0]) / np.float32(py)
+        gy[-1] = (f[-1] - f[-2]) / np.float32(py)
+    else:
+        gy[:] = 0
+    return gx, gy
+
+
 def frame_image(
     printer: PrinterProfile, window: tuple[int, int, int, int], mask: np.ndarray
 ) -> np.ndarray:
@@ -305,30 +468,47 @@ def frame_image(
 
 
 def edge_coverage(
-    f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: float
+    f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: float,
+    crossed: np.ndarray | None = None,
 ) -> np.ndarray:
     """Area of each pixel on the solid side (f < 0) of the tangent line of f's zero level.
 
     The line is ``f + fx·dx + fy·dy = 0`` around the pixel centre; the exact area of a
     px × py rectangle on one side of a line is piecewise quadratic/linear in its offset.
+    Only pixels the line crosses need the formula; ``crossed``, if given, receives their mask.
     """
     f = np.asarray(f, dtype=np.float32)
-    a = np.abs(np.asarray(fx, dtype=np.float32)) * np.float32(px)  # change of f across pixel
-    b = np.abs(np.asarray(fy, dtype=np.float32)) * np.float32(py)
-    span = a + b
-    out = (f < 0).astype(np.float32)
-    partial = np.abs(f) < span * np.float32(0.5)  # the tangent line crosses the pixel
-    if not partial.any():
+    half_span = np.abs(fx, dtype=np.float32)  # half the change of f across the pixel
+    half_span *= np.float32(0.5 * px)
+    tmp = np.abs(fy, dtype=np.float32)
+    tmp *= np.float32(0.5 * py)
+    half_span += tmp
+    np.abs(f, out=tmp)
+    partial = np.less(tmp, half_span, out=crossed)  # the tangent line crosses the pixel
+    out = np.less(f, 0).view(np.uint8).astype(np.float32)
+    idx = np.flatnonzero(partial)
+    if idx.size == 0:
         return out
     # only crossed pixels need the area formula (a small fraction of a layer)
-    fp, ap, bp, sp = f[partial], a[partial], b[partial], span[partial]
+    fxp = np.asarray(fx, dtype=np.float32).ravel()[idx]
+    fyp = np.asarray(fy, dtype=np.float32).ravel()[idx]
+    area = _pixel_area(f.ravel()[idx], fxp, fyp, px, py)
+    out.ravel()[idx] = area
+    return out
+
+
+def _pixel_area(f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: float) -> np.ndarray:
+    """Area fraction of a px × py pixel where ``f + fx·dx + fy·dy < 0`` (1-D arrays)."""
+    ap = np.abs(fx) * np.float32(px)
+    bp = np.abs(fy) * np.float32(py)
+    sp = ap + bp
     hi_, lo_ = np.maximum(ap, bp), np.minimum(ap, bp)
-    s = sp * np.float32(0.5) - fp  # how far the solid half-plane reaches in, 0..span
+    s = sp * np.float32(0.5) - f  # how far the solid half-plane reaches in, 0..span
     eps = np.float32(1e-12)
     two_ab = np.maximum(np.float32(2.0) * hi_ * lo_, eps)
     corner = s * s / two_ab
     middle = (s - lo_ * np.float32(0.5)) / np.maximum(hi_, eps)
     far = np.float32(1.0) - (sp - s) ** 2 / two_ab
     area = np.where(s < lo_, corner, np.where(s < hi_, middle, far))
-    out[partial] = np.clip(area, 0.0, 1.0)
-    return out
+    area = np.where(s <= 0, np.float32(0.0), np.where(s >= sp, np.float32(1.0), area))
+    return np.clip(area, 0.0, 1.0).astype(np.float32)
