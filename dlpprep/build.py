@@ -244,7 +244,6 @@ def _render(k: int) -> RenderedLayer:
     assert _WORKER is not None
     img = _WORKER.layer(k)
     png = encode_gray(img)
-    r0, r1, c0, c1 = _WORKER.window
     solid = float(np.count_nonzero(img)) if _WORKER.setup.antialias == "none" else (
         float(img.sum(dtype=np.uint64)) / 255.0
     )
