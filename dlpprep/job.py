@@ -248,13 +248,7 @@ class JobSpec(_Strict):
     @field_validator("orientation", mode="before")
     @classmethod
     def _orientation_str(cls, v: Any) -> Any:
-        if isinstance(v, int | float) and not isinstance(v, bool):
-            if float(v) in (45.0, 90.0):
-                return str(int(v))
-            if float(v) == 0.0:
-                return "vertical"
-            raise ValueError("use vertical, 45, 90 or {rx, ry, rz} for other angles")
-        return v
+        return _orientation_value(v)
 
     @model_validator(mode="after")
     def _object_or_parts(self) -> JobSpec:
