@@ -1,7 +1,6 @@
 """Build plate end to end: six 5 mm porous cubes at 45° on a shrunk P3 Mini (50 µm pixels)."""
 
 import io
-import subprocess
 import zipfile
 
 import numpy as np
@@ -13,6 +12,8 @@ from scipy import ndimage
 from dlpprep.build import resolve
 from dlpprep.job import parse_job
 from dlpprep.slicer import SliceSetup
+
+from .conftest import run_cli
 
 SMALL = {"projector": {"resolution_px": [500, 400]}, "build": {"area_mm": [25, 20]}}
 
@@ -54,8 +55,7 @@ def _islands_from_archive(path):
 
 def test_six_cubes_supports_pad_prune_have_no_islands(tmp_path):
     job = _job(tmp_path)
-    r = subprocess.run(["dlpprep", "build", str(job), "-q", "-j", "2"], cwd=tmp_path,
-                       capture_output=True, text=True)
+    r = run_cli("build", str(job), "-q", "-j", "2", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "islands: none" in r.stderr and "prune removed" in r.stderr
     found = _islands_from_archive(tmp_path / "six.zip")
@@ -64,8 +64,7 @@ def test_six_cubes_supports_pad_prune_have_no_islands(tmp_path):
 
 def test_without_supports_keep_reports_classified_islands(tmp_path):
     job = _job(tmp_path, boundary="keep", supports=False, name="keep")
-    r = subprocess.run(["dlpprep", "build", str(job), "-q", "-j", "2"], cwd=tmp_path,
-                       capture_output=True, text=True)
+    r = run_cli("build", str(job), "-q", "-j", "2", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "boundary-stub:" in r.stderr and "starting on layers" in r.stderr
     spec, base = parse_job(yaml.safe_load(job.read_text()), tmp_path)
@@ -101,8 +100,7 @@ def test_eight_copies_placed_inside_without_overlap_every_time(tmp_path):
 
 def test_plate_that_does_not_fit_names_the_parts(tmp_path):
     job = _job(tmp_path, copies=12, name="many")
-    r = subprocess.run(["dlpprep", "build", str(job)], cwd=tmp_path, capture_output=True,
-                       text=True)
+    r = run_cli("build", str(job), cwd=tmp_path)
     assert r.returncode == 2
     assert "do not fit" in r.stderr and "cube #12" in r.stderr
     assert not (tmp_path / "many.zip").exists()
@@ -124,8 +122,7 @@ def test_bad_plate_jobs_are_clear_errors(tmp_path, extra, msg):
     data.update(extra)
     p = tmp_path / "bad.yaml"
     p.write_text(yaml.safe_dump(data))
-    r = subprocess.run(["dlpprep", "build", str(p)], cwd=tmp_path, capture_output=True,
-                       text=True)
+    r = run_cli("build", str(p), cwd=tmp_path)
     assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr
 
 
