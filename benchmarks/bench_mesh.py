@@ -44,8 +44,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.zip"
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "dlpprep", "build", a.job, "-q", "-o",
-                               str(out)], capture_output=True, text=True, check=True)
+        proc = subprocess.run(
+            [sys.executable, "-m", "dlpprep", "build", a.job, "-q", "-o", str(out)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         wall = time.perf_counter() - t0
     m = re.search(r"(\d+) layers, ([\d.]+) s, (\d+) layers/s", proc.stderr.replace("\n", " "))
     vol = float(re.search(r"solid volume ([\d.]+) mm³", proc.stderr).group(1))
@@ -58,8 +62,9 @@ def main() -> None:
     s = Slicer(setup)
     pl = setup.placement
     shape = setup.shape
-    posed = trimesh.Trimesh(shape.vertices @ pl.rotation.T + pl.translation, shape.faces,
-                            process=False)
+    posed = trimesh.Trimesh(
+        shape.vertices @ pl.rotation.T + pl.translation, shape.faces, process=False
+    )
     p = max(s.px, s.py)
     outside = checked = 0
     for k in np.linspace(0, layers - 1, a.check_layers).round().astype(int):
@@ -91,9 +96,11 @@ def main() -> None:
     }
     for k, v in res.items():
         print(f"{k:34s} {v:.4g}" if isinstance(v, float) else f"{k:34s} {v}")
-    print(f"target ≥ 30 layers/s: {'met' if res['layers_per_s'] >= 30 else 'NOT met'}; "
-          f"volume within 2 %: {'yes' if abs(res['volume_error']) < 0.02 else 'NO'}; "
-          f"outside pixels: {'none' if outside == 0 else outside}")
+    print(
+        f"target ≥ 30 layers/s: {'met' if res['layers_per_s'] >= 30 else 'NOT met'}; "
+        f"volume within 2 %: {'yes' if abs(res['volume_error']) < 0.02 else 'NO'}; "
+        f"outside pixels: {'none' if outside == 0 else outside}"
+    )
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
         a.json.write_text(json.dumps(res, indent=2))

@@ -61,8 +61,11 @@ def run_build(job_path: Path, out: Path, *args: str) -> dict:
         "print(json.dumps({'rc':r.returncode,'s':dt,'maxrss_mb':ru.ru_maxrss/1024,"
         "'stderr':r.stderr[-2000:]}))"
     )
-    res = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True,
-                                    text=True, check=True).stdout)
+    res = json.loads(
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout
+    )
     if res["rc"] != 0:
         raise RuntimeError(res["stderr"])
     with zipfile.ZipFile(out) as zf:
@@ -102,6 +105,7 @@ def encode_floor(encoder, n: int, procs: int = 2) -> tuple[float, int]:
 
 
 # ----------------------------------------------------------------------------- field
+
 
 def field_timings(job) -> dict:
     s = Slicer(job.setup)
@@ -152,6 +156,7 @@ def field_timings(job) -> dict:
 
 # ----------------------------------------------------------------------------- mesh route
 
+
 def mesh_route(n_layers: int = 100) -> dict:
     """Marching cubes of a 10 mm gyroid cube at the pixel pitch, then trimesh section + fill."""
     import trimesh
@@ -183,8 +188,12 @@ def mesh_route(n_layers: int = 100) -> dict:
                 rr, cc = fill_polygon(rows, cols, (200, 200))
                 img[rr, cc] ^= True
     t_slice = (time.perf_counter() - t1) / n_layers * 200
-    return {"triangles": int(len(faces)), "mesh_s": t_mesh, "slice_200_layers_s": t_slice,
-            "total_s": t_mesh + t_slice}
+    return {
+        "triangles": int(len(faces)),
+        "mesh_s": t_mesh,
+        "slice_200_layers_s": t_slice,
+        "total_s": t_mesh + t_slice,
+    }
 
 
 def main() -> None:
@@ -200,13 +209,21 @@ def main() -> None:
     job = resolve(spec, tmp)
     f = field_timings(job)
     out["field"] = f
-    rows.append(("full-HD layer field: separable vs naive trig",
-                 f"{f['separable_ms']:.1f} ms vs {f['naive_ms']:.0f} ms",
-                 f"{f['naive_ms'] / f['separable_ms']:.0f}× faster"))
-    rows.append(("full-HD mask PNG: dlpprep vs Pillow level 1",
-                 f"{f['png_fast_ms']:.1f} ms vs {f['png_pillow_ms']:.1f} ms",
-                 f"{f['png_pillow_ms'] / f['png_fast_ms']:.1f}×, "
-                 f"{f['png_fast_bytes'] / f['png_pillow_bytes']:.2f}× the bytes"))
+    rows.append(
+        (
+            "full-HD layer field: separable vs naive trig",
+            f"{f['separable_ms']:.1f} ms vs {f['naive_ms']:.0f} ms",
+            f"{f['naive_ms'] / f['separable_ms']:.0f}× faster",
+        )
+    )
+    rows.append(
+        (
+            "full-HD mask PNG: dlpprep vs Pillow level 1",
+            f"{f['png_fast_ms']:.1f} ms vs {f['png_pillow_ms']:.1f} ms",
+            f"{f['png_pillow_ms'] / f['png_fast_ms']:.1f}×, "
+            f"{f['png_fast_bytes'] / f['png_pillow_bytes']:.2f}× the bytes",
+        )
+    )
 
     # end to end, binary, 600 layers (--quick: 30 mm → 6 mm)
     job_full = dict(FULL_FRAME_JOB)
@@ -227,16 +244,35 @@ def main() -> None:
     _MASKS.clear()
     out["floor_pillow_zip_layers_per_s"] = pil_rate
     out["floor_fast_zip_layers_per_s"] = fast_rate
-    rows.append((f"build 1920×1080 binary, {e2e['layers']} layers, --jobs 2",
-                 f"{e2e['layers_per_s']:.0f} layers/s",
-                 f"{e2e['layers_per_s'] / pil_rate:.1f}× Pillow-encoding the masks"))
-    rows.append(("  same, --jobs 1", f"{e2e1['layers_per_s']:.0f} layers/s",
-                 f"jobs 2 is {e2e['layers_per_s'] / e2e1['layers_per_s']:.2f}×"))
-    rows.append(("  floor: Pillow PNG + zip, 2 processes", f"{pil_rate:.0f} layers/s",
-                 f"{pil_bytes / 1024:.0f} KB/layer"))
-    rows.append(("  floor: dlpprep PNG + zip, 2 processes", f"{fast_rate:.0f} layers/s",
-                 f"{fast_bytes / 1024:.0f} KB/layer; build reaches "
-                 f"{e2e['layers_per_s'] / fast_rate:.0%}"))
+    rows.append(
+        (
+            f"build 1920×1080 binary, {e2e['layers']} layers, --jobs 2",
+            f"{e2e['layers_per_s']:.0f} layers/s",
+            f"{e2e['layers_per_s'] / pil_rate:.1f}× Pillow-encoding the masks",
+        )
+    )
+    rows.append(
+        (
+            "  same, --jobs 1",
+            f"{e2e1['layers_per_s']:.0f} layers/s",
+            f"jobs 2 is {e2e['layers_per_s'] / e2e1['layers_per_s']:.2f}×",
+        )
+    )
+    rows.append(
+        (
+            "  floor: Pillow PNG + zip, 2 processes",
+            f"{pil_rate:.0f} layers/s",
+            f"{pil_bytes / 1024:.0f} KB/layer",
+        )
+    )
+    rows.append(
+        (
+            "  floor: dlpprep PNG + zip, 2 processes",
+            f"{fast_rate:.0f} layers/s",
+            f"{fast_bytes / 1024:.0f} KB/layer; build reaches "
+            f"{e2e['layers_per_s'] / fast_rate:.0%}",
+        )
+    )
 
     # anti-aliased
     job_aa = dict(job_full, slicing={"antialias": "gradient"})
@@ -245,12 +281,16 @@ def main() -> None:
     p = write_job(tmp, job_aa, "aa")
     aa = run_build(p, tmp / "aa.zip", "--jobs", "2")
     out["build_gradient_aa_jobs2"] = aa
-    rows.append((f"build 1920×1080 anti-aliased (gradient), {aa['layers']} layers",
-                 f"{aa['layers_per_s']:.0f} layers/s",
-                 f"{e2e['layers_per_s'] / aa['layers_per_s']:.1f}× slower than binary"))
+    rows.append(
+        (
+            f"build 1920×1080 anti-aliased (gradient), {aa['layers']} layers",
+            f"{aa['layers_per_s']:.0f} layers/s",
+            f"{e2e['layers_per_s'] / aa['layers_per_s']:.1f}× slower than binary",
+        )
+    )
 
     # memory: 200 vs 2000 layers
-    for n in ((200, 2000) if not args.quick else (40, 400)):
+    for n in (200, 2000) if not args.quick else (40, 400):
         job_m = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [94, 52, n * 0.05]}})
         p = write_job(tmp, job_m, f"mem{n}")
         m = run_build(p, tmp / f"mem{n}.zip", "--jobs", "2")
@@ -258,10 +298,14 @@ def main() -> None:
         (tmp / f"mem{n}.zip").unlink()
     lo, hi = (200, 2000) if not args.quick else (40, 400)
     m_lo, m_hi = out[f"build_{lo}_layers"], out[f"build_{hi}_layers"]
-    rows.append((f"peak RSS, {lo} → {hi} full-HD layers",
-                 f"{m_lo['maxrss_mb']:.0f} → {m_hi['maxrss_mb']:.0f} MB",
-                 f"+{m_hi['maxrss_mb'] / m_lo['maxrss_mb'] - 1:.1%}; "
-                 f"{m_hi['layers_per_s']:.0f} layers/s"))
+    rows.append(
+        (
+            f"peak RSS, {lo} → {hi} full-HD layers",
+            f"{m_lo['maxrss_mb']:.0f} → {m_hi['maxrss_mb']:.0f} MB",
+            f"+{m_hi['maxrss_mb'] / m_lo['maxrss_mb'] - 1:.1%}; "
+            f"{m_hi['layers_per_s']:.0f} layers/s",
+        )
+    )
 
     # mesh route for the 10 mm cube vs dlpprep on the same cube
     mr = mesh_route(40 if args.quick else 100)
@@ -270,17 +314,27 @@ def main() -> None:
     c = run_build(p, tmp / "cube.zip", "--jobs", "2")
     out["mesh_route"] = mr
     out["build_cube_10mm"] = c
-    rows.append((f"10 mm cube: mesh route (marching cubes {mr['triangles'] / 1e6:.1f} M tri + "
-                 "section/fill)", f"{mr['total_s']:.1f} s",
-                 f"dlpprep build {c['s']:.2f} s: {mr['total_s'] / c['s']:.0f}× faster"))
+    rows.append(
+        (
+            f"10 mm cube: mesh route (marching cubes {mr['triangles'] / 1e6:.1f} M tri + "
+            "section/fill)",
+            f"{mr['total_s']:.1f} s",
+            f"dlpprep build {c['s']:.2f} s: {mr['total_s'] / c['s']:.0f}× faster",
+        )
+    )
 
     # vertebra (mesh object) on the D4K
     vert = REPO / "examples" / "vertebra-L2.yaml"
     if vert.exists():
         v = run_build(vert, tmp / "vertebra.zip", "--jobs", "2")
         out["build_vertebra_d4k"] = v
-        rows.append((f"vertebra L2 (mesh, 40 k triangles) on D4K 2800×1660, {v['layers']} layers",
-                     f"{v['layers_per_s']:.0f} layers/s", f"{v['s']:.1f} s"))
+        rows.append(
+            (
+                f"vertebra L2 (mesh, 40 k triangles) on D4K 2800×1660, {v['layers']} layers",
+                f"{v['layers_per_s']:.0f} layers/s",
+                f"{v['s']:.1f} s",
+            )
+        )
 
     w = max(len(r[0]) for r in rows)
     print(f"{'benchmark':<{w}}  {'result':<22}  ratio / note")

@@ -65,8 +65,11 @@ class ResolvedJob:
             "pixel_window": list(make_slicer(self.setup).window),
             "antialias": self.setup.antialias,
             **({"plate": self.setup.info()} if hasattr(self.setup, "info") else {}),
-            **({"grade": self.setup.grade.to_dict(self.design)}
-               if getattr(self.setup, "grade", None) is not None else {}),
+            **(
+                {"grade": self.setup.grade.to_dict(self.design)}
+                if getattr(self.setup, "grade", None) is not None
+                else {}
+            ),
         }
 
 
@@ -130,8 +133,9 @@ def resolve(
     if sc is not None and sc.grade is not None:  # C varies in space, N fixed by the design
         p_lo, p_hi = shape.bounds(np.eye(3))
         g = sc.grade
-        setup.grade = make_grade(design, g.quantity, g.values, g.along, g.from_surface_mm,
-                                 p_lo, p_hi)
+        setup.grade = make_grade(
+            design, g.quantity, g.values, g.along, g.from_surface_mm, p_lo, p_hi
+        )
     return _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt)
 
 
@@ -150,7 +154,8 @@ def _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt) 
     fmt = fmt or spec.output.format or printer.archive_format
     if fmt not in WRITERS:
         raise JobError(
-            f"unknown format '{fmt}'", field="output.format",
+            f"unknown format '{fmt}'",
+            field="output.format",
             fix="choose one of " + ", ".join(sorted(WRITERS)),
         )
     if output is not None:
@@ -244,10 +249,12 @@ def _render(k: int) -> RenderedLayer:
     assert _WORKER is not None
     img = _WORKER.layer(k)
     png = encode_gray(img)
-    solid = float(np.count_nonzero(img)) if _WORKER.setup.antialias == "none" else (
-        float(img.sum(dtype=np.uint64)) / 255.0
+    solid = (
+        float(np.count_nonzero(img))
+        if _WORKER.setup.antialias == "none"
+        else (float(img.sum(dtype=np.uint64)) / 255.0)
     )
-    top = img[:: _THUMB_STEP, :: _THUMB_STEP] > 127
+    top = img[::_THUMB_STEP, ::_THUMB_STEP] > 127
     return RenderedLayer(k, png, solid, hashlib.sha256(png).hexdigest(), top)
 
 
@@ -322,8 +329,9 @@ def build(
         for r in render_layers(setup, jobs, step):
             writer.add_layer(r.index, r.png)
             records.append(
-                LayerRecord(r.index, setup.layer_z(r.index), job.plan.time_s(r.index),
-                            r.solid_px, r.sha256)
+                LayerRecord(
+                    r.index, setup.layer_z(r.index), job.plan.time_s(r.index), r.solid_px, r.sha256
+                )
             )
             if height_map is None:
                 height_map = np.full(r.top.shape, -1, dtype=np.int32)
@@ -341,9 +349,7 @@ def build(
     except BaseException:
         writer.abort()
         raise
-    size = path.stat().st_size if path.is_file() else sum(
-        f.stat().st_size for f in path.iterdir()
+    size = path.stat().st_size if path.is_file() else sum(f.stat().st_size for f in path.iterdir())
+    return BuildResult(
+        path, n, size, time.perf_counter() - t0, volume, totals.print_time_s, records
     )
-    return BuildResult(path, n, size, time.perf_counter() - t0, volume, totals.print_time_s,
-                       records)
-

@@ -27,11 +27,21 @@ def _human_bytes(n: float) -> str:
 @click.option("--pore-um", type=float, help="pore size along [111], µm")
 @click.option("--strut-um", type=float, help="strut size along [111], µm")
 @click.option("--porosity", type=float, help="void volume fraction, 0..1")
-@click.option("--type", "type_", default="gyroid", show_default=True,
-              type=click.Choice(sorted(ARCHITECTURES)), help="architecture")
-@click.option("--method", default="exact", show_default=True,
-              type=click.Choice(["exact", "paper"]),
-              help="exact closed form, or the paper's polynomial fits (eq. 7–12)")
+@click.option(
+    "--type",
+    "type_",
+    default="gyroid",
+    show_default=True,
+    type=click.Choice(sorted(ARCHITECTURES)),
+    help="architecture",
+)
+@click.option(
+    "--method",
+    default="exact",
+    show_default=True,
+    type=click.Choice(["exact", "paper"]),
+    help="exact closed form, or the paper's polynomial fits (eq. 7–12)",
+)
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
     """Solve a scaffold design from any two of pore size, strut size and porosity."""
@@ -52,19 +62,36 @@ def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
 
 @click.command()
 @click.argument("job_file", type=click.Path(dir_okay=False, path_type=str))
-@click.option("-o", "--output", type=click.Path(path_type=str),
-              help="archive path (default: output.path of the job)")
-@click.option("--format", "fmt", type=click.Choice(["zip", "sl1", "png"]),
-              help="archive format (default: output.format of the job, else the printer's)")
-@click.option("-j", "--jobs", type=click.IntRange(1, 256),
-              help="worker processes (default: number of cores)")
-@click.option("--antialias", type=click.Choice(["none", "gradient", "supersample"]),
-              help="override slicing.antialias of the job")
-@click.option("--strict", is_flag=True,
-              help="treat print-readiness issues as errors (implies --check)")
-@click.option("--check/--no-check", "check", default=None,
-              help="read the archive back for print-readiness checks (islands, empty layers, "
-                   "cure depth); default: on for jobs under about 150 full-HD layers")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=str),
+    help="archive path (default: output.path of the job)",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["zip", "sl1", "png"]),
+    help="archive format (default: output.format of the job, else the printer's)",
+)
+@click.option(
+    "-j", "--jobs", type=click.IntRange(1, 256), help="worker processes (default: number of cores)"
+)
+@click.option(
+    "--antialias",
+    type=click.Choice(["none", "gradient", "supersample"]),
+    help="override slicing.antialias of the job",
+)
+@click.option(
+    "--strict", is_flag=True, help="treat print-readiness issues as errors (implies --check)"
+)
+@click.option(
+    "--check/--no-check",
+    "check",
+    default=None,
+    help="read the archive back for print-readiness checks (islands, empty layers, "
+    "cure depth); default: on for jobs under about 150 full-HD layers",
+)
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
     """Slice JOB_FILE into a print archive (ChiTuBox zip, SL1 or PNG folder)."""
@@ -78,7 +105,7 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
     job = resolve(spec, base, output, fmt)
     pl = job.setup.placement
     size = pl.hi - pl.lo
-    what = (f"plate of {len(job.setup.parts)} parts" if spec.parts else "part")
+    what = f"plate of {len(job.setup.parts)} parts" if spec.parts else "part"
     err_console.print(
         f"[bold]{spec.name}[/]: {job.printer.id}, {what} {size[0]:.2f} × {size[1]:.2f} × "
         f"{size[2]:.2f} mm at {_orientation_label(spec.orientation)}, "
@@ -142,7 +169,8 @@ def _after_build_checks(job, result, strict: bool) -> None:
     issues = post_build_report(job, result, err_console)
     if strict and issues:
         raise DlpprepError(
-            f"{len(issues)} print-readiness issue(s) found (see above)", field="--strict",
+            f"{len(issues)} print-readiness issue(s) found (see above)",
+            field="--strict",
             fix="fix the design or build without --strict",
         )
 
@@ -177,15 +205,23 @@ def profiles_list() -> None:
             continue
         (rx, ry), (ux, uy) = p.resolution, p.projector.pixel_pitch_um
         (ax, ay), hz = p.build.area_mm, p.build.max_height_mm
-        rows.append((pid, f"{rx}×{ry}", f"{ux:g}×{uy:g} µm", f"{ax:g}×{ay:g}×{hz:g} mm",
-                     f"{p.vendor} {p.model}"))
+        rows.append(
+            (
+                pid,
+                f"{rx}×{ry}",
+                f"{ux:g}×{uy:g} µm",
+                f"{ax:g}×{ay:g}×{hz:g} mm",
+                f"{p.vendor} {p.model}",
+            )
+        )
     _print_rows(rows)
     click.echo()
     rows = [("RESIN", "DP", "EC", "NAME")]
     for rid in available("resins"):
         r = load_resin(rid)
-        rows.append((rid, f"{r.penetration_depth_um:g} µm", f"{r.critical_energy_mj_cm2:g} mJ/cm²",
-                     r.name))
+        rows.append(
+            (rid, f"{r.penetration_depth_um:g} µm", f"{r.critical_energy_mj_cm2:g} mJ/cm²", r.name)
+        )
     _print_rows(rows)
 
 
@@ -205,5 +241,6 @@ def profiles_show(profile_id: str) -> None:
         model = load_resin(profile_id)
     else:
         model = load_printer(profile_id)
-    sys.stdout.write(yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False,
-                                    allow_unicode=True))
+    sys.stdout.write(
+        yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False, allow_unicode=True)
+    )

@@ -17,8 +17,14 @@ err_console = Console(stderr=True, highlight=False)
 out_console = Console(highlight=False)
 
 
-def counted_bar(label: str, unit: str, *, quiet: bool = False, transient: bool = False,
-                console: Console | None = None) -> Progress:
+def counted_bar(
+    label: str,
+    unit: str,
+    *,
+    quiet: bool = False,
+    transient: bool = False,
+    console: Console | None = None,
+) -> Progress:
     """``label ━━━━ 12/200 unit 0:00:03 0:00:41`` on stderr (``label`` may use task fields)."""
     return Progress(
         TextColumn(label),

@@ -29,8 +29,12 @@ class ExposurePlan:
         return asdict(self)
 
 
-def plan_for(printer: PrinterProfile, layer_s: float | None = None,
-             burn_in_layers: int | None = None, burn_in_s: float | None = None) -> ExposurePlan:
+def plan_for(
+    printer: PrinterProfile,
+    layer_s: float | None = None,
+    burn_in_layers: int | None = None,
+    burn_in_s: float | None = None,
+) -> ExposurePlan:
     """The printer profile's exposure, with the job's values where it gives them."""
     e = printer.exposure
     return ExposurePlan(

@@ -29,6 +29,7 @@ def _ndimage():
 
     return ndimage
 
+
 SPECK_PX = 3
 EIGHT = np.ones((3, 3), dtype=bool)
 
@@ -149,11 +150,11 @@ def summary_lines(islands: list[Island], layer_offset: int = 0) -> list[str]:
         return ["islands: none (every region of every layer rests on the layer below)"]
     by = Counter(i.kind for i in islands)
     lines = [
-        "islands: " + ", ".join(f"{by[k]} {k}" for k in sorted(by))
-        + f" ({len(islands)} in all)"
+        "islands: " + ", ".join(f"{by[k]} {k}" for k in sorted(by)) + f" ({len(islands)} in all)"
     ]
     for kind, s in summarize(islands).items():
         layers = [v + layer_offset for v in s["layers"]]
-        lines.append(f"  {kind}: {s['count']} ({s['pixels']} px), starting on layers "
-                     f"{_ranges(layers)}")
+        lines.append(
+            f"  {kind}: {s['count']} ({s['pixels']} px), starting on layers {_ranges(layers)}"
+        )
     return lines

@@ -36,8 +36,10 @@ class Rect:
     def overlaps(self, other: Rect, gap: float = 0.0) -> bool:
         """True if the rectangles come closer than ``gap`` (touching at exactly gap is fine)."""
         return (
-            self.x0 < other.x1 + gap - EPS and other.x0 < self.x1 + gap - EPS
-            and self.y0 < other.y1 + gap - EPS and other.y0 < self.y1 + gap - EPS
+            self.x0 < other.x1 + gap - EPS
+            and other.x0 < self.x1 + gap - EPS
+            and self.y0 < other.y1 + gap - EPS
+            and other.y0 < self.y1 + gap - EPS
         )
 
 
@@ -59,7 +61,8 @@ def pack(
             raise PlacementError(
                 f"{f.name} ({f.width_mm:.2f} × {f.depth_mm:.2f} mm with its pad margin) does not "
                 f"fit the build area {ax:g} × {ay:g} mm",
-                field="parts", fix="make it smaller, change its orientation or the pad margin",
+                field="parts",
+                fix="make it smaller, change its orientation or the pad margin",
             )
     order = sorted(free, key=lambda i: (-footprints[i].depth_mm, -footprints[i].width_mm, i))
     # rows: list of (y_offset, depth, [(i, x_offset)])
@@ -87,7 +90,8 @@ def pack(
         raise PlacementError(
             f"{len(unplaced)} of {len(footprints)} parts do not fit the build area "
             f"{ax:g} × {ay:g} mm with a {gap_mm:g} mm gap: {names}",
-            field="parts", fix="print fewer copies, reduce packing.gap_mm, or use a larger printer",
+            field="parts",
+            fix="print fewer copies, reduce packing.gap_mm, or use a larger printer",
         )
     if rows:
         total_d = rows[-1][0] + rows[-1][1]
@@ -105,7 +109,9 @@ def pack(
 
 
 def check_layout(
-    footprints: list[Footprint], centres: list[tuple[float, float]], area_mm: tuple[float, float],
+    footprints: list[Footprint],
+    centres: list[tuple[float, float]],
+    area_mm: tuple[float, float],
     gap_mm: float,
 ) -> None:
     """Every rectangle inside the area and at least ``gap_mm`` from every other."""
@@ -116,7 +122,8 @@ def check_layout(
             raise PlacementError(
                 f"{f.name} at [{(r.x0 + r.x1) / 2:.3f}, {(r.y0 + r.y1) / 2:.3f}] mm "
                 f"reaches outside the build area {ax:g} × {ay:g} mm",
-                field="parts.position_mm", fix="move it inwards or leave position_mm out",
+                field="parts.position_mm",
+                fix="move it inwards or leave position_mm out",
             )
     for a in range(len(rects)):
         for b in range(a + 1, len(rects)):
@@ -124,5 +131,6 @@ def check_layout(
                 raise PlacementError(
                     f"{footprints[a].name} and {footprints[b].name} overlap or come closer than "
                     f"the {gap_mm:g} mm gap",
-                    field="parts.position_mm", fix="move one of them or leave position_mm out",
+                    field="parts.position_mm",
+                    fix="move one of them or leave position_mm out",
                 )

@@ -20,7 +20,12 @@ def rotation_matrix(rx: float = 0.0, ry: float = 0.0, rz: float = 0.0) -> np.nda
     """Rotation by rx about x, then ry about y, then rz about z (degrees, fixed axes)."""
     ax, ay, az = (math.radians(v) for v in (rx, ry, rz))
     cx, sx, cy, sy, cz, sz = (
-        math.cos(ax), math.sin(ax), math.cos(ay), math.sin(ay), math.cos(az), math.sin(az)
+        math.cos(ax),
+        math.sin(ax),
+        math.cos(ay),
+        math.sin(ay),
+        math.cos(az),
+        math.sin(az),
     )
     mx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     my = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
@@ -44,7 +49,8 @@ def orientation_matrix(spec: Any) -> np.ndarray:
     if hasattr(spec, "rx"):
         return rotation_matrix(spec.rx, spec.ry, spec.rz)
     raise PlacementError(
-        f"unknown orientation {spec!r}", field="orientation",
+        f"unknown orientation {spec!r}",
+        field="orientation",
         fix="use vertical, 45, 90 or {rx: .., ry: .., rz: ..}",
     )
 
@@ -113,8 +119,11 @@ def place(
             field="object",
             fix="make it shorter or lay it down (orientation)",
         )
-    if placed_lo[0] < -eps or placed_lo[1] < -eps or placed_hi[0] > ax + eps or (
-        placed_hi[1] > ay + eps
+    if (
+        placed_lo[0] < -eps
+        or placed_lo[1] < -eps
+        or placed_hi[0] > ax + eps
+        or (placed_hi[1] > ay + eps)
     ):
         raise PlacementError(
             f"at position {list(position_mm or (cx, cy))} mm the part reaches outside the build "

@@ -112,8 +112,10 @@ class PlateSetup:
     def burn_in_plan(self, plan: ExposurePlan) -> tuple[ExposurePlan, list[str]]:
         """Pad layers are exposed as burn-in layers."""
         if self.pad_layers > plan.burn_in_layers:
-            note = (f"burn-in raised from {plan.burn_in_layers} to {self.pad_layers} layers to "
-                    f"cover the base pad")
+            note = (
+                f"burn-in raised from {plan.burn_in_layers} to {self.pad_layers} layers to "
+                f"cover the base pad"
+            )
             return replace(plan, burn_in_layers=self.pad_layers), [note]
         return plan, []
 
@@ -158,14 +160,16 @@ class PlateSetup:
                 sup_px += int(np.count_nonzero(solid & sup))
                 part_px += int(np.count_nonzero(solid & ~sup))
                 prev, env_prev = solid, env
-            parts_stats.append({
-                "name": p.name,
-                "part_mm3": part_px * voxel,
-                "supports_mm3": sup_px * voxel,
-                "pruned_mm3": removed * voxel,
-                "supports": 0 if p.supports is None else len(p.supports),
-                "boundary": p.mode,
-            })
+            parts_stats.append(
+                {
+                    "name": p.name,
+                    "part_mm3": part_px * voxel,
+                    "supports_mm3": sup_px * voxel,
+                    "pruned_mm3": removed * voxel,
+                    "supports": 0 if p.supports is None else len(p.supports),
+                    "boundary": p.mode,
+                }
+            )
         pad_px = sum((r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in self.pad_rects)
         self.stats = {
             "parts": parts_stats,
@@ -189,8 +193,10 @@ class PlateSetup:
         if any(p["boundary"] == "prune" for p in s["parts"]):
             base = s["part_mm3"] + s["pruned_mm3"]
             pct = 100.0 * s["pruned_mm3"] / base if base else 0.0
-            lines.append(f"boundary prune removed {s['pruned_mm3']:.2f} mm³ ({pct:.2f} % of the "
-                         "parts) of strut stubs that would start in mid-air")
+            lines.append(
+                f"boundary prune removed {s['pruned_mm3']:.2f} mm³ ({pct:.2f} % of the "
+                "parts) of strut stubs that would start in mid-air"
+            )
         lines += summary_lines(self.islands, layer_offset=0)
         return lines
 
@@ -199,10 +205,14 @@ class PlateSetup:
         self.prepare()
         return {
             "parts": [
-                {"name": p.name, "placement": p.setup.placement.to_dict(), "boundary": p.mode,
-                 "design": p.setup.design.to_dict() if p.setup.design else None,
-                 "supports": p.supports.to_dict() if p.supports is not None else None,
-                 "pixel_window": list(p.window)}
+                {
+                    "name": p.name,
+                    "placement": p.setup.placement.to_dict(),
+                    "boundary": p.mode,
+                    "design": p.setup.design.to_dict() if p.setup.design else None,
+                    "supports": p.supports.to_dict() if p.supports is not None else None,
+                    "pixel_window": list(p.window),
+                }
                 for p in self.parts
             ],
             "pad": {"layers": self.pad_layers, "rects_px": [list(r) for r in self.pad_rects]},
@@ -246,15 +256,17 @@ class PlateSlicer:
         res: dict[str, np.ndarray] = {"solid": out, "support": sup}
         if k < s.pad_layers:
             for a0, a1, b0, b1 in s.pad_rects:
-                out[max(a0, r0) - r0 : max(0, min(a1, r1) - r0),
-                    max(b0, c0) - c0 : max(0, min(b1, c1) - c0)] = 255
+                out[
+                    max(a0, r0) - r0 : max(0, min(a1, r1) - r0),
+                    max(b0, c0) - c0 : max(0, min(b1, c1) - c0),
+                ] = 255
             return res
         z = s.layer_z(k)
         pl = p.setup.placement
         in_part = pl.lo[2] - s.layer_mm <= z <= pl.hi[2] + s.layer_mm
         sdf = None
-        need_sdf = envelope or p.mode == "skin" or (
-            p.supports is not None and z <= p.supports.z_max
+        need_sdf = (
+            envelope or p.mode == "skin" or (p.supports is not None and z <= p.supports.z_max)
         )
         if need_sdf:
             sdf = np.broadcast_to(p.setup.shape.layer_sdf(pl, z, xs, ys), out.shape)
@@ -322,15 +334,17 @@ class PlateSlicer:
 
 # ---------------------------------------------------------------------- from the job file
 
-def _px_rect(x0: float, x1: float, y0: float, y1: float, printer: PrinterProfile,
-             margin_px: int = 0) -> Rect:
+
+def _px_rect(
+    x0: float, x1: float, y0: float, y1: float, printer: PrinterProfile, margin_px: int = 0
+) -> Rect:
     px, py = printer.pixel_pitch_mm
     w, h = printer.resolution
     return (
-        max(0, math.floor(y0 / py + 1e-9) - margin_px), min(h, math.ceil(y1 / py - 1e-9)
-                                                             + margin_px),
-        max(0, math.floor(x0 / px + 1e-9) - margin_px), min(w, math.ceil(x1 / px - 1e-9)
-                                                             + margin_px),
+        max(0, math.floor(y0 / py + 1e-9) - margin_px),
+        min(h, math.ceil(y1 / py - 1e-9) + margin_px),
+        max(0, math.floor(x0 / px + 1e-9) - margin_px),
+        min(w, math.ceil(x1 / px - 1e-9) + margin_px),
     )
 
 
@@ -339,8 +353,9 @@ def _lift(pl: Placement, dz: float) -> Placement:
     return Placement(pl.rotation, pl.translation + d, pl.lo + d, pl.hi + d)
 
 
-def plate_setup(spec: Any, base_dir: Path, printer: PrinterProfile) -> tuple[PlateSetup,
-                                                                               Design | None]:
+def plate_setup(
+    spec: Any, base_dir: Path, printer: PrinterProfile
+) -> tuple[PlateSetup, Design | None]:
     """Place every copy of every part, plan supports and pads; every check before slicing."""
     from dlpprep.build import shape_from_spec  # the one place objects become shapes
     from dlpprep.job import PartSpec
@@ -348,8 +363,14 @@ def plate_setup(spec: Any, base_dir: Path, printer: PrinterProfile) -> tuple[Pla
     ix, iy = printer.image_extent_mm
     area = (min(printer.build.area_mm[0], ix), min(printer.build.area_mm[1], iy))
     layer_mm = spec.layer_um / 1000.0
-    entries = spec.parts or [PartSpec(object=spec.object, scaffold=spec.scaffold,
-                                      orientation=spec.orientation, position_mm=spec.position_mm)]
+    entries = spec.parts or [
+        PartSpec(
+            object=spec.object,
+            scaffold=spec.scaffold,
+            orientation=spec.orientation,
+            position_mm=spec.position_mm,
+        )
+    ]
     base = spec.base
     sup = spec.supports if spec.supports is not None and spec.supports.enabled else None
     pad_layers = math.ceil(base.thickness_mm / layer_mm - 1e-9) if base else 0
@@ -372,9 +393,14 @@ def plate_setup(spec: Any, base_dir: Path, printer: PrinterProfile) -> tuple[Pla
         resolved.append((e, label, design, shape, rotation, lo, hi))
         for c in range(e.copies):
             name = label if e.copies == 1 else f"{label} #{c + 1}"
-            footprints.append(Footprint(name, float(hi[0] - lo[0]) + 2 * margin,
-                                        float(hi[1] - lo[1]) + 2 * margin,
-                                        tuple(e.position_mm) if e.position_mm else None))
+            footprints.append(
+                Footprint(
+                    name,
+                    float(hi[0] - lo[0]) + 2 * margin,
+                    float(hi[1] - lo[1]) + 2 * margin,
+                    tuple(e.position_mm) if e.position_mm else None,
+                )
+            )
     if len(footprints) == 1 and footprints[0].centre_mm is None:
         centres = [(area[0] / 2.0, area[1] / 2.0)]
         if footprints[0].width_mm > area[0] or footprints[0].depth_mm > area[1]:
@@ -398,36 +424,70 @@ def plate_setup(spec: Any, base_dir: Path, printer: PrinterProfile) -> tuple[Pla
             if sc is not None and getattr(sc, "skin_um", None):
                 skin = {"skin_mm": sc.skin_um / 1000.0, "skin_faces": tuple(sc.skin_faces)}
             setup = SliceSetup(
-                printer=printer, shape=shape, placement=pl, layer_mm=layer_mm, design=design,
+                printer=printer,
+                shape=shape,
+                placement=pl,
+                layer_mm=layer_mm,
+                design=design,
                 frame=sc.frame if sc else "part",
                 origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
-                antialias=spec.slicing.antialias, supersample=spec.slicing.supersample, **skin,
+                antialias=spec.slicing.antialias,
+                supersample=spec.slicing.supersample,
+                **skin,
             )
             supports = None
             if sup is not None:
                 if base_supports is None:
-                    params = SupportParams(sup.tip_diameter_mm, sup.diameter_mm, sup.angle_deg,
-                                           sup.spacing_mm, sup.height_mm, sup.tip_length_mm)
-                    base_supports = plan_supports(shape, pl, params, pad_layers * layer_mm,
-                                                  layer_mm, design, setup.frame, setup.origin_mm)
+                    params = SupportParams(
+                        sup.tip_diameter_mm,
+                        sup.diameter_mm,
+                        sup.angle_deg,
+                        sup.spacing_mm,
+                        sup.height_mm,
+                        sup.tip_length_mm,
+                    )
+                    base_supports = plan_supports(
+                        shape,
+                        pl,
+                        params,
+                        pad_layers * layer_mm,
+                        layer_mm,
+                        design,
+                        setup.frame,
+                        setup.origin_mm,
+                    )
                     first = pl
                     supports = base_supports
                 elif setup.frame == "machine":  # the lattice differs per copy: plan afresh
-                    supports = plan_supports(shape, pl, base_supports.params,
-                                             pad_layers * layer_mm, layer_mm, design,
-                                             setup.frame, setup.origin_mm)
+                    supports = plan_supports(
+                        shape,
+                        pl,
+                        base_supports.params,
+                        pad_layers * layer_mm,
+                        layer_mm,
+                        design,
+                        setup.frame,
+                        setup.origin_mm,
+                    )
                 else:
                     assert first is not None
                     d = pl.translation - first.translation
-                    supports = replace(base_supports, x=base_supports.x + d[0],
-                                       y=base_supports.y + d[1])
+                    supports = replace(
+                        base_supports, x=base_supports.x + d[0], y=base_supports.y + d[1]
+                    )
             x0, y0 = pl.lo[0] - margin, pl.lo[1] - margin
             x1, y1 = pl.hi[0] + margin, pl.hi[1] + margin
             if base and not base.shared:
                 pad_rects.append(_px_rect(x0, x1, y0, y1, printer))
             r = sup.diameter_mm / 2 if sup else 0.0
-            window = _px_rect(min(x0, pl.lo[0] - r), max(x1, pl.hi[0] + r),
-                              min(y0, pl.lo[1] - r), max(y1, pl.hi[1] + r), printer, 1)
+            window = _px_rect(
+                min(x0, pl.lo[0] - r),
+                max(x1, pl.hi[0] + r),
+                min(y0, pl.lo[1] - r),
+                max(y1, pl.hi[1] + r),
+                printer,
+                1,
+            )
             parts.append(PlacedPart(fp.name, setup, mode, skin_mm, supports, window))
     if base and base.shared:
         m = base.margin_mm
@@ -436,12 +496,19 @@ def plate_setup(spec: Any, base_dir: Path, printer: PrinterProfile) -> tuple[Pla
         if lo[0] - m < 0 or lo[1] - m < 0 or hi[0] + m > area[0] or hi[1] + m > area[1]:
             raise PlacementError(
                 f"the shared pad ({m:g} mm around all parts) reaches outside the build area",
-                field="base.margin_mm", fix="reduce the margin or print fewer parts",
+                field="base.margin_mm",
+                fix="reduce the margin or print fewer parts",
             )
         pad_rects.append(_px_rect(lo[0] - m, hi[0] + m, lo[1] - m, hi[1] + m, printer))
     designs = [p.setup.design for p in parts]
     common = designs[0] if all(d == designs[0] for d in designs) else None
-    plate = PlateSetup(printer, layer_mm, parts, pad_layers, pad_rects,
-                       spec.slicing.antialias, sup.angle_deg if sup else 30.0)
+    plate = PlateSetup(
+        printer,
+        layer_mm,
+        parts,
+        pad_layers,
+        pad_rects,
+        spec.slicing.antialias,
+        sup.angle_deg if sup else 30.0,
+    )
     return plate, common
-

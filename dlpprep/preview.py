@@ -46,8 +46,13 @@ class PreviewGrid:
             from dlpprep.design.skin import SkinField
 
             self._skin = SkinField(
-                lambda j: self.slicer.object_inside(self.zs[j], self.xs, self.ys), len(self.zs),
-                self.v, self.v, self.v, setup.skin_mm, setup.skin_faces,
+                lambda j: self.slicer.object_inside(self.zs[j], self.xs, self.ys),
+                len(self.zs),
+                self.v,
+                self.v,
+                self.v,
+                setup.skin_mm,
+                setup.skin_faces,
             )
 
     @property
@@ -104,14 +109,16 @@ class PreviewGrid:
             if vol.min() >= 0 or vol.max() <= 0:
                 continue
             vv, ff, _, _ = marching_cubes(vol, level=0.0, spacing=(self.v,) * 3)
-            xyz = np.column_stack([vv[:, 2] + self.xs[0], vv[:, 1] + self.ys[0],
-                                   vv[:, 0] + self.zs[k0]])
+            xyz = np.column_stack(
+                [vv[:, 2] + self.xs[0], vv[:, 1] + self.ys[0], vv[:, 0] + self.zs[k0]]
+            )
             verts.append(xyz)
             faces.append(ff + count)
             count += len(xyz)
         if not verts:
-            raise JobError("the designed part is empty on the preview grid",
-                           fix="use a smaller --voxel-um")
+            raise JobError(
+                "the designed part is empty on the preview grid", fix="use a smaller --voxel-um"
+            )
         m = trimesh.Trimesh(np.concatenate(verts), np.concatenate(faces), process=False)
         m.merge_vertices()  # slabs share their boundary slice
         if m.volume < 0:
@@ -156,8 +163,11 @@ def export_3mf(vertices: np.ndarray, faces: np.ndarray, name: str = "dlpprep pre
     )
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-        for entry, text in (("[Content_Types].xml", _3MF_TYPES), ("_rels/.rels", _3MF_RELS),
-                            ("3D/3dmodel.model", model)):
+        for entry, text in (
+            ("[Content_Types].xml", _3MF_TYPES),
+            ("_rels/.rels", _3MF_RELS),
+            ("3D/3dmodel.model", model),
+        ):
             info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             z.writestr(info, text.encode("utf-8"))
@@ -178,12 +188,27 @@ def _atomic_write(target: Path, data: bytes) -> None:
 
 @click.command()
 @click.argument("job_file", type=click.Path(dir_okay=False, path_type=str))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="mesh file: .stl, .glb or .3mf (also .ply, .obj)")
-@click.option("--voxel-um", type=click.FloatRange(min=1.0), default=100.0, show_default=True,
-              help="grid spacing of the preview (µm); the triangle count goes as 1/voxel²")
-@click.option("--max-triangles", type=click.IntRange(min=1), default=DEFAULT_MAX_TRIANGLES,
-              show_default=True, help="refuse above this many expected triangles")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="mesh file: .stl, .glb or .3mf (also .ply, .obj)",
+)
+@click.option(
+    "--voxel-um",
+    type=click.FloatRange(min=1.0),
+    default=100.0,
+    show_default=True,
+    help="grid spacing of the preview (µm); the triangle count goes as 1/voxel²",
+)
+@click.option(
+    "--max-triangles",
+    type=click.IntRange(min=1),
+    default=DEFAULT_MAX_TRIANGLES,
+    show_default=True,
+    help="refuse above this many expected triangles",
+)
 @click.option("--force", is_flag=True, help="mesh even above --max-triangles")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
@@ -197,13 +222,17 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
 
     fmt = FORMATS.get(output.suffix.lower())
     if fmt is None:
-        raise DlpprepError(f"unknown mesh format '{output.suffix}'", field="--output",
-                           fix="use .stl, .glb or .3mf")
+        raise DlpprepError(
+            f"unknown mesh format '{output.suffix}'", field="--output", fix="use .stl, .glb or .3mf"
+        )
     spec, base = load_job(job_file)
     job = resolve(spec, base)
     if not isinstance(job.setup, SliceSetup):
-        raise JobError("preview meshes single-object jobs (object:), not plates (parts:)",
-                       field="parts", fix="preview each part from a job of its own")
+        raise JobError(
+            "preview meshes single-object jobs (object:), not plates (parts:)",
+            field="parts",
+            fix="preview each part from a job of its own",
+        )
     grid = PreviewGrid(job.setup, voxel_um / 1000.0)
     nz, ny, nx = grid.shape
     expected = grid.estimate_triangles()
@@ -221,11 +250,13 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
         factor = math.sqrt(expected / max_triangles)
         raise DlpprepError(
             f"the preview would have about {expected:,} triangles, above the limit of "
-            f"{max_triangles:,}", field="--voxel-um",
+            f"{max_triangles:,}",
+            field="--voxel-um",
             fix=f"use --voxel-um {math.ceil(voxel_um * factor)} or more, or --force",
         )
-    with Progress(TextColumn("meshing"), BarColumn(), TimeElapsedColumn(), console=err_console,
-                  disable=quiet) as bar:
+    with Progress(
+        TextColumn("meshing"), BarColumn(), TimeElapsedColumn(), console=err_console, disable=quiet
+    ) as bar:
         task = bar.add_task("mesh", total=nz - 1)
         m = grid.mesh(progress=lambda done, total: bar.update(task, completed=done))
     if fmt == "3mf":  # trimesh's 3MF writer needs lxml; this one needs nothing

@@ -229,8 +229,13 @@ class Slicer:
             from dlpprep.design.skin import SkinField
 
             self._skin = SkinField(
-                lambda j: self.object_inside(s.layer_z(j), self.xs, self.ys), s.layer_count,
-                s.layer_mm, self.py, self.px, s.skin_mm, s.skin_faces,
+                lambda j: self.object_inside(s.layer_z(j), self.xs, self.ys),
+                s.layer_count,
+                s.layer_mm,
+                self.py,
+                self.px,
+                s.skin_mm,
+                s.skin_faces,
             )
         return self._skin.mask(k)
 
@@ -263,13 +268,17 @@ class Slicer:
         if self.setup.design is None or not implicit:
             cross_o = np.zeros(hw, dtype=bool)
             if implicit:  # |∇sdf| ≤ ~1: only pixels within a pixel of the edge need work
-                sdf = np.asarray(np.broadcast_to(
-                    shape.layer_sdf(pl, z, xs.astype(np.float32), ys.astype(np.float32)), hw
-                ), dtype=np.float32)
+                sdf = np.asarray(
+                    np.broadcast_to(
+                        shape.layer_sdf(pl, z, xs.astype(np.float32), ys.astype(np.float32)), hw
+                    ),
+                    dtype=np.float32,
+                )
                 cov, gx_o, gy_o = _sparse_coverage(sdf, px, py, cross_o)
             else:  # a sampled field (mesh): differences everywhere
-                sdf = np.asarray(np.broadcast_to(shape.layer_sdf(pl, z, xs, ys), hw),
-                                 dtype=np.float32)
+                sdf = np.asarray(
+                    np.broadcast_to(shape.layer_sdf(pl, z, xs, ys), hw), dtype=np.float32
+                )
                 gx_o, gy_o = _central_differences(sdf, px, py)
                 cov = edge_coverage(sdf, gx_o, gy_o, px, py, crossed=cross_o)
             if self.setup.design is None:
@@ -295,8 +304,9 @@ class Slicer:
             cand = np.flatnonzero(np.abs(g) < np.float32(half_bound))
             gxc, gyc = grad_at(cand)
             gc = g.ravel()[cand]
-            hit = np.abs(gc) < (np.abs(gxc) * np.float32(0.5 * px)
-                                + np.abs(gyc) * np.float32(0.5 * py))
+            hit = np.abs(gc) < (
+                np.abs(gxc) * np.float32(0.5 * px) + np.abs(gyc) * np.float32(0.5 * py)
+            )
             cand, gc, gxc, gyc = cand[hit], gc[hit], gxc[hit], gyc[hit]
             out.ravel()[cand] = _pixel_area(gc, gxc, gyc, px, py)
             cross_g = np.zeros(hw, dtype=bool)
@@ -319,10 +329,12 @@ class Slicer:
             dx, dy = 0.25 * px, 0.25 * py
             ox = np.zeros_like(sdf_p)
             oy = np.zeros_like(sdf_p)
-            ox[near] = (shape.points_sdf(pl, z, xn + dx, yn)
-                        - shape.points_sdf(pl, z, xn - dx, yn)) / (2 * dx)
-            oy[near] = (shape.points_sdf(pl, z, xn, yn + dy)
-                        - shape.points_sdf(pl, z, xn, yn - dy)) / (2 * dy)
+            ox[near] = (
+                shape.points_sdf(pl, z, xn + dx, yn) - shape.points_sdf(pl, z, xn - dx, yn)
+            ) / (2 * dx)
+            oy[near] = (
+                shape.points_sdf(pl, z, xn, yn + dy) - shape.points_sdf(pl, z, xn, yn - dy)
+            ) / (2 * dy)
             half = np.abs(ox) * np.float32(0.5 * px) + np.abs(oy) * np.float32(0.5 * py)
             crossed = np.abs(sdf_p) < half
             cov_o[crossed] = _pixel_area(sdf_p[crossed], ox[crossed], oy[crossed], px, py)
@@ -352,8 +364,10 @@ class Slicer:
         for r in range(0, len(self.ys), strip):
             ys = self.ys[r : r + strip]
             sub_y = (ys[:, None] + offs[None, :] * self.py).ravel()
-            sub_skin = None if skin is None else np.repeat(
-                np.repeat(skin[r : r + len(ys)], k, axis=0), k, axis=1
+            sub_skin = (
+                None
+                if skin is None
+                else np.repeat(np.repeat(skin[r : r + len(ys)], k, axis=0), k, axis=1)
             )
             solid = self.solid_binary(z, sub_x, sub_y, sub_skin).astype(np.float32)
             out[r : r + len(ys)] = solid.reshape(len(ys), k, len(self.xs), k).mean(axis=(1, 3))
@@ -468,7 +482,11 @@ def frame_image(
 
 
 def edge_coverage(
-    f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: float,
+    f: np.ndarray,
+    fx: np.ndarray,
+    fy: np.ndarray,
+    px: float,
+    py: float,
     crossed: np.ndarray | None = None,
 ) -> np.ndarray:
     """Area of each pixel on the solid side (f < 0) of the tangent line of f's zero level.

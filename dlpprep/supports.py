@@ -30,6 +30,7 @@ def _ndimage():
 
     return ndimage
 
+
 @dataclass(frozen=True)
 class SupportParams:
     tip_diameter_mm: float = 0.3
@@ -164,23 +165,33 @@ def plan_supports(
         gy, gx = np.gradient(hf, ys, xs) if min(h.shape) > 1 else (hf * 0, hf * 0)
         slope = np.sqrt(gx * gx + gy * gy)
         sin_theta = 1.0 / np.sqrt(1.0 + slope * slope)  # angle of the surface from vertical
-        overhang = finite & np.isfinite(slope) & (
-            sin_theta > math.sin(math.radians(params.angle_deg))
+        overhang = (
+            finite & np.isfinite(slope) & (sin_theta > math.sin(math.radians(params.angle_deg)))
         )
-    lowest = finite & (h <= _ndimage().minimum_filter(np.where(finite, h, np.inf), size=3,
-                                                   mode="constant", cval=np.inf) + 1e-9)
+    lowest = finite & (
+        h
+        <= _ndimage().minimum_filter(
+            np.where(finite, h, np.inf), size=3, mode="constant", cval=np.inf
+        )
+        + 1e-9
+    )
     # keep pillars within the footprint
     rr = params.diameter_mm / 2
-    inset = ((xs[None, :] >= placement.lo[0] + rr) & (xs[None, :] <= placement.hi[0] - rr)
-             & (ys[:, None] >= placement.lo[1] + rr) & (ys[:, None] <= placement.hi[1] - rr))
+    inset = (
+        (xs[None, :] >= placement.lo[0] + rr)
+        & (xs[None, :] <= placement.hi[0] - rr)
+        & (ys[:, None] >= placement.lo[1] + rr)
+        & (ys[:, None] <= placement.hi[1] - rr)
+    )
     lowest &= inset
     overhang &= inset
     score = np.zeros_like(h)
     cand = lowest | overhang
     if design is not None and cand.any():
         ii, jj = np.nonzero(cand)
-        score[ii, jj] = _lattice(design, placement, frame, origin_mm, xs[jj], ys[ii],
-                                 h[ii, jj] + layer_mm)
+        score[ii, jj] = _lattice(
+            design, placement, frame, origin_mm, xs[jj], ys[ii], h[ii, jj] + layer_mm
+        )
     cell_x = np.floor((xs - placement.lo[0]) / params.spacing_mm).astype(int)
     cell_y = np.floor((ys - placement.lo[1]) / params.spacing_mm).astype(int)
     picks: list[tuple[float, float, float, str]] = []
@@ -197,5 +208,11 @@ def plan_supports(
                     picks.append((float(xs[c]), float(ys[r]), float(h[r, c]), kind))
                     break
     arr = np.array([p[:3] for p in picks], dtype=float).reshape(-1, 3)
-    return Supports(arr[:, 0], arr[:, 1], arr[:, 2], z_base, params,
-                    np.array([p[3] for p in picks], dtype=object))
+    return Supports(
+        arr[:, 0],
+        arr[:, 1],
+        arr[:, 2],
+        z_base,
+        params,
+        np.array([p[3] for p in picks], dtype=object),
+    )

@@ -19,7 +19,10 @@ def run_cli(
     """Run ``dlpprep ARGS`` in a subprocess (the installed console script's module)."""
     proc = subprocess.run(
         [sys.executable, "-m", "dlpprep", *map(str, args)],
-        cwd=cwd, capture_output=True, text=True, timeout=600,
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     if check and proc.returncode != 0:
         raise AssertionError(f"dlpprep {' '.join(map(str, args))} failed:\n{proc.stderr}")

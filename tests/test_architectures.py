@@ -69,8 +69,9 @@ def test_any_two_of_three_round_trip(type_, frac, pore):
         assert other.porosity == pytest.approx(porosity, rel=0.01)
         assert other.pore_um == pytest.approx(pore, rel=0.01)
         assert other.strut_um == pytest.approx(d.strut_um, rel=0.01)
-        assert other.period_coefficient_per_mm == pytest.approx(d.period_coefficient_per_mm,
-                                                                 rel=0.01)
+        assert other.period_coefficient_per_mm == pytest.approx(
+            d.period_coefficient_per_mm, rel=0.01
+        )
 
 
 def test_unreachable_porosity_is_a_clear_error():
@@ -100,13 +101,17 @@ def test_each_type_builds_and_slices(type_, write_job, tmp_path):
     porosity = round(0.5 * (lo_p + hi_p), 3)
     c = cal.level_from_porosity(porosity)
     pore_um = cal.sizes(c, 2 * math.pi / 1.5)[0] * 1000.0
-    job = write_job({
-        "name": type_, "printer": "envisiontec-perfactory-p3-mini-multilens",
-        "printer_overrides": small_printer(200, 200, 25.0),
-        "object": {"box": {"size_mm": [3, 3, 1.5]}},
-        "scaffold": {"type": type_, "porosity": porosity, "pore_um": pore_um},
-        "layer_um": 50, "output": {"path": str(tmp_path / "out.zip")},
-    })
+    job = write_job(
+        {
+            "name": type_,
+            "printer": "envisiontec-perfactory-p3-mini-multilens",
+            "printer_overrides": small_printer(200, 200, 25.0),
+            "object": {"box": {"size_mm": [3, 3, 1.5]}},
+            "scaffold": {"type": type_, "porosity": porosity, "pore_um": pore_um},
+            "layer_um": 50,
+            "output": {"path": str(tmp_path / "out.zip")},
+        }
+    )
     res = CliRunner().invoke(cli, ["build", str(job), "-q", "-j", "1"])
     assert res.exit_code == 0, res.output
     # the 3 mm part spans pixels 40..160 of the 5 mm frame (centred)
@@ -122,12 +127,15 @@ def test_sheet_field_in_the_slicer():
     from dlpprep.slicer import Slicer
 
     for type_ in ("gyroid", "gyroid-sheet", "schwarz-d-sheet"):
-        spec, base = parse_job({
-            "name": "t", "printer": "envisiontec-perfactory-p3-mini-multilens",
-            "printer_overrides": small_printer(80, 80, 50.0),
-            "object": {"box": {"size_mm": [3, 3, 3]}},
-            "scaffold": {"type": type_, "porosity": 0.7, "pore_um": 600},
-        })
+        spec, base = parse_job(
+            {
+                "name": "t",
+                "printer": "envisiontec-perfactory-p3-mini-multilens",
+                "printer_overrides": small_printer(80, 80, 50.0),
+                "object": {"box": {"size_mm": [3, 3, 3]}},
+                "scaffold": {"type": type_, "porosity": 0.7, "pore_um": 600},
+            }
+        )
         job = resolve(spec, base)
         s = Slicer(job.setup)
         z = 1.23
@@ -139,6 +147,6 @@ def test_sheet_field_in_the_slicer():
         assert np.allclose(f, ref, atol=2e-5)
         f2, gx, gy_ = s.lattice_value(z, s.xs, s.ys, derivatives=True)
         step = 1e-4
-        fx = (s.lattice_value(z, s.xs + step, s.ys) - s.lattice_value(z, s.xs - step, s.ys))
+        fx = s.lattice_value(z, s.xs + step, s.ys) - s.lattice_value(z, s.xs - step, s.ys)
         mask = np.abs(f2) < 0.2  # away from the kink of |g| at g = 0
         assert np.allclose((fx / (2 * step))[mask], gx[mask], atol=0.05)

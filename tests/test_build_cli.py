@@ -79,8 +79,13 @@ def test_same_job_gives_identical_bytes(tmp_path: Path, write_job):
 
 
 def test_png_folder_format(tmp_path: Path, write_job):
-    job = {"name": "f", "printer": "generic-dlp-1080p", "printer_overrides": small_printer(),
-           "object": {"sphere": {"diameter_mm": 3}}, "layer_um": 100}
+    job = {
+        "name": "f",
+        "printer": "generic-dlp-1080p",
+        "printer_overrides": small_printer(),
+        "object": {"sphere": {"diameter_mm": 3}},
+        "layer_um": 100,
+    }
     out = tmp_path / "folder"
     run_cli("build", write_job(job), "-o", out, "--format", "png", "-q", check=True)
     assert (out / "run.gcode").is_file() and (out / "1.png").is_file()
@@ -108,8 +113,10 @@ BASE = {
     "change, fragments",
     [
         ({"scafold": {"pore_um": 700}}, ("scafold", "did you mean 'scaffold'")),
-        ({"scaffold": {"pore_um": 700, "strut_um": 200, "porosty": 0.8}},
-         ("scaffold.porosty", "did you mean 'porosity'")),
+        (
+            {"scaffold": {"pore_um": 700, "strut_um": 200, "porosty": 0.8}},
+            ("scaffold.porosty", "did you mean 'porosity'"),
+        ),
         ({"scaffold": {"pore_um": 700, "strut_um": 200, "porosity": 0.5}}, ("porosity",)),
         ({"scaffold": {"pore_um": 700}}, ("any two",)),
         ({"object": {"box": {"size_mm": [500, 5, 5]}}}, ("does not fit", "build area")),
@@ -119,8 +126,10 @@ BASE = {
         ({"printer": "generic-dlp-1080"}, ("did you mean 'generic-dlp-1080p'",)),
         ({"object": {}}, ("exactly one",)),
         ({"orientation": 30}, ("orientation",)),
-        ({"printer_overrides": {"projector": {"pixel_pitch": [1, 1]}}},
-         ("printer_overrides.projector.pixel_pitch", "pixel_pitch_um")),
+        (
+            {"printer_overrides": {"projector": {"pixel_pitch": [1, 1]}}},
+            ("printer_overrides.projector.pixel_pitch", "pixel_pitch_um"),
+        ),
     ],
 )
 def test_bad_job_exits_2_with_one_line_and_no_output(tmp_path: Path, write_job, change, fragments):
@@ -142,8 +151,7 @@ def test_missing_job_file_and_bad_yaml(tmp_path: Path):
 def test_relative_output_path_resolves_against_job_folder(tmp_path: Path):
     folder = tmp_path / "jobs"
     folder.mkdir()
-    job = dict(BASE, printer_overrides=small_printer(), output={"path": "out/r.zip"},
-               layer_um=250)
+    job = dict(BASE, printer_overrides=small_printer(), output={"path": "out/r.zip"}, layer_um=250)
     import yaml
 
     (folder / "j.yaml").write_text(yaml.safe_dump(job))

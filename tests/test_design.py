@@ -47,13 +47,31 @@ def test_paper_method_reference_values():
 def test_cli_design_json_matches_issue():
     out = run_cli("design", "--pore-um", "700", "--strut-um", "200", "--json", check=True)
     d = json.loads(out.stdout)
-    for key in ("method", "level_constant", "period_coefficient_per_mm", "cell_size_mm",
-                "porosity", "pore_um", "strut_um"):
+    for key in (
+        "method",
+        "level_constant",
+        "period_coefficient_per_mm",
+        "cell_size_mm",
+        "porosity",
+        "pore_um",
+        "strut_um",
+    ):
         assert key in d
     assert d["level_constant"] == pytest.approx(-1.1491, abs=5e-4)
     assert d["period_coefficient_per_mm"] == pytest.approx(1.9245 * math.pi, abs=1e-3 * math.pi)
-    paper = json.loads(run_cli("design", "--pore-um", "700", "--strut-um", "200", "--method",
-                               "paper", "--json", check=True).stdout)
+    paper = json.loads(
+        run_cli(
+            "design",
+            "--pore-um",
+            "700",
+            "--strut-um",
+            "200",
+            "--method",
+            "paper",
+            "--json",
+            check=True,
+        ).stdout
+    )
     assert paper["level_constant"] == pytest.approx(-1.1445, abs=5e-4)
     assert paper["period_coefficient_per_mm"] == pytest.approx(1.9223 * math.pi, abs=2e-3 * math.pi)
 

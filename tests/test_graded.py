@@ -17,11 +17,13 @@ from tests.conftest import run_cli, small_printer
 
 def _job(tmp_path, grade, obj=None, **scaffold):
     return {
-        "name": "graded", "printer": "envisiontec-perfactory-p3-mini-multilens",
+        "name": "graded",
+        "printer": "envisiontec-perfactory-p3-mini-multilens",
         "printer_overrides": small_printer(200, 200, 25.0),
         "object": obj or {"box": {"size_mm": [4, 4, 8]}},
         "scaffold": {"type": "gyroid", "pore_um": 500, "grade": grade, **scaffold},
-        "layer_um": 50, "output": {"path": str(tmp_path / "g.zip")},
+        "layer_um": 50,
+        "output": {"path": str(tmp_path / "g.zip")},
     }
 
 
@@ -48,8 +50,13 @@ def test_linear_porosity_grade_along_z_seen_by_inspect(write_job, tmp_path):
 def test_radial_grade_from_surface(write_job, tmp_path):
     """Dense at the surface (porosity 0.5), open inside (0.85) beyond 1 mm depth; sampled at
     mid-height, more than 1 mm from the caps (which are surface too)."""
-    job = write_job(_job(tmp_path, {"porosity": [0.5, 0.85], "from_surface_mm": 1.0},
-                         {"cylinder": {"diameter_mm": 4.8, "height_mm": 6}}))
+    job = write_job(
+        _job(
+            tmp_path,
+            {"porosity": [0.5, 0.85], "from_surface_mm": 1.0},
+            {"cylinder": {"diameter_mm": 4.8, "height_mm": 6}},
+        )
+    )
     run_cli("build", job, "-q", "-j", "1", check=True)
     import zipfile
 
@@ -103,12 +110,14 @@ def test_inscribed_sphere_pore_definition():
     # re-measure the sphere of the solved design (1 mm cell scaled by N): 700 µm within 0.3 %
     sphere_1mm = inscribed_sphere_diameter(d.poly, "network", d.level_constant, "pore")
     assert sphere_1mm * 2 * math.pi / d.period_coefficient_per_mm * 1000 == pytest.approx(
-        700, rel=3e-3)
+        700, rel=3e-3
+    )
     # the table agrees with a fresh measurement at an untabulated level
     c = -0.33
     chord = ARCHITECTURES["gyroid"].sizes(c, 2 * math.pi, "exact")[0]
     fresh = inscribed_sphere_diameter(d.poly, "network", c, "pore") / chord
     assert float(pore_sphere_ratio("gyroid")(c)) == pytest.approx(fresh, abs=1e-3)
     with pytest.raises(DesignError, match="not tabulated"):
-        design_scaffold("gyroid-sheet", pore_um=500, porosity=0.7,
-                        pore_definition="inscribed_sphere")
+        design_scaffold(
+            "gyroid-sheet", pore_um=500, porosity=0.7, pore_definition="inscribed_sphere"
+        )

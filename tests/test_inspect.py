@@ -25,8 +25,13 @@ from tests.conftest import run_cli, small_printer
 W = H = 80  # px, 50 µm: a 4 × 4 mm projector
 
 
-def _write(path: Path, fmt: str, layers: list[np.ndarray], layer_mm: float = 0.05,
-           max_z: float | None = None) -> Path:
+def _write(
+    path: Path,
+    fmt: str,
+    layers: list[np.ndarray],
+    layer_mm: float = 0.05,
+    max_z: float | None = None,
+) -> Path:
     """An archive written by dlpprep's own writers from given layer images."""
     over = small_printer(W, H)
     if max_z is not None:
@@ -72,9 +77,22 @@ def test_inspect_cli_json_keys_and_island(tmp_path):
     path = _write(tmp_path / "float.zip", "zip", _box_and_floating_blob())
     proc = run_cli("inspect", path, "--json", "-q", check=True)
     d = json.loads(proc.stdout)
-    for key in ("format", "layer_count", "layer_height_mm", "resolution_px", "pixel_pitch_um",
-                "exposure_s", "bottom_layer_count", "bottom_exposure_s", "solid_volume_mm3",
-                "islands", "empty_layers", "layer_porosity", "porosity", "bbox"):
+    for key in (
+        "format",
+        "layer_count",
+        "layer_height_mm",
+        "resolution_px",
+        "pixel_pitch_um",
+        "exposure_s",
+        "bottom_layer_count",
+        "bottom_exposure_s",
+        "solid_volume_mm3",
+        "islands",
+        "empty_layers",
+        "layer_porosity",
+        "porosity",
+        "bbox",
+    ):
         assert key in d, key
     assert d["format"] == "zip" and d["layer_count"] == 14 and d["layer_height_mm"] == 0.05
     assert d["resolution_px"] == [W, H] and d["pixel_pitch_um"] == [50.0, 50.0]
@@ -101,13 +119,18 @@ def test_empty_border_and_height(tmp_path):
 
 
 def test_porous_cube_porosity_and_features(tmp_path, write_job):
-    job = write_job({
-        "name": "cube", "printer": "generic-dlp-1080p", "resin": "ppf-def",
-        "printer_overrides": small_printer(240, 240),
-        "object": {"box": {"size_mm": [10, 10, 10]}},
-        "scaffold": {"type": "gyroid", "pore_um": 1400, "strut_um": 400},
-        "layer_um": 50, "exposure": {"layer_s": 30, "burn_in": {"layers": 3, "s": 60}},
-    })
+    job = write_job(
+        {
+            "name": "cube",
+            "printer": "generic-dlp-1080p",
+            "resin": "ppf-def",
+            "printer_overrides": small_printer(240, 240),
+            "object": {"box": {"size_mm": [10, 10, 10]}},
+            "scaffold": {"type": "gyroid", "pore_um": 1400, "strut_um": 400},
+            "layer_um": 50,
+            "exposure": {"layer_s": 30, "burn_in": {"layers": 3, "s": 60}},
+        }
+    )
     out = tmp_path / "cube.zip"
     run_cli("build", job, "-o", out, "-q", check=True)
     res = inspect_archive(out)
@@ -124,8 +147,20 @@ def test_porous_cube_porosity_and_features(tmp_path, write_job):
 def test_html_report_has_montage_and_plots(tmp_path):
     path = _write(tmp_path / "float.zip", "zip", _box_and_floating_blob())
     report, preview = tmp_path / "r.html", tmp_path / "p.png"
-    run_cli("inspect", path, "--report", report, "--preview", preview, "-q",
-            "--resin", "ppf-def", "--irradiance", "350", check=True)
+    run_cli(
+        "inspect",
+        path,
+        "--report",
+        report,
+        "--preview",
+        preview,
+        "-q",
+        "--resin",
+        "ppf-def",
+        "--irradiance",
+        "350",
+        check=True,
+    )
     text = report.read_text(encoding="utf-8")
     imgs = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,([^"]+)"', text)
     assert [a for a, _ in imgs] == ["layer montage", "solid area per layer", "exposure plan"]
@@ -141,15 +176,19 @@ def test_plain_chitubox_zip_from_another_tool(tmp_path):
     """ChiTuBox's own style: no dlpprep.json, tighter M6054 spacing, light via M106."""
     img = np.zeros((H, W), np.uint8)
     img[20:60, 20:60] = 255
-    head = ";fileName:x\n;machineType:Other\n;resolutionX:80\n;resolutionY:80\n" \
-           ";machineX:4\n;machineY:4\n;machineZ:100\n;layerHeight:0.1\n" \
-           ";normalExposureTime:7\n;bottomLayExposureTime:35\n;bottomLayCount:1\n" \
-           ";totalLayer:3\n"
+    head = (
+        ";fileName:x\n;machineType:Other\n;resolutionX:80\n;resolutionY:80\n"
+        ";machineX:4\n;machineY:4\n;machineZ:100\n;layerHeight:0.1\n"
+        ";normalExposureTime:7\n;bottomLayExposureTime:35\n;bottomLayCount:1\n"
+        ";totalLayer:3\n"
+    )
     body = "".join(
         f';LAYER_START:{k}\n;currPos:{(k + 1) * 0.1:.2f}\nM6054"{k + 1}.png";show Image\n'
         f"G0 Z{(k + 1) * 0.1 + 5:.2f} F65;\nG0 Z{(k + 1) * 0.1:.2f} F150;\nG4 P0;\n"
         f"M106 S255;light on\nG4 P{35000 if k == 0 else 7000};\nM106 S0;light off\n"
-        ";LAYER_END\n" for k in range(3))
+        ";LAYER_END\n"
+        for k in range(3)
+    )
     path = tmp_path / "other.zip"
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("run.gcode", head + "\n" + body)
@@ -190,12 +229,17 @@ def test_geometry_hull_and_islands():
 
 
 def test_build_strict_fails_on_under_cure(tmp_path, write_job):
-    job = write_job({
-        "name": "thin", "printer": "generic-dlp-1080p", "resin": "ppf-def",
-        "printer_overrides": small_printer(60, 60),
-        "object": {"box": {"size_mm": [1, 1, 0.3]}}, "layer_um": 50,
-        "exposure": {"layer_s": 1, "burn_in": {"layers": 1, "s": 60}},
-    })
+    job = write_job(
+        {
+            "name": "thin",
+            "printer": "generic-dlp-1080p",
+            "resin": "ppf-def",
+            "printer_overrides": small_printer(60, 60),
+            "object": {"box": {"size_mm": [1, 1, 0.3]}},
+            "layer_um": 50,
+            "exposure": {"layer_s": 1, "burn_in": {"layers": 1, "s": 60}},
+        }
+    )
     proc = run_cli("build", job, "-o", tmp_path / "t.zip", "-q", "--strict")
     assert proc.returncode == 2
     assert "under-cure" in proc.stderr and "--strict" in proc.stderr

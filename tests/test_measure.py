@@ -49,9 +49,16 @@ def test_cli_sweep_json_rows_and_fits():
     assert len(rows) >= 15
     cs = [r["level_constant"] for r in rows]
     assert cs[0] == pytest.approx(-1.4) and cs[-1] == pytest.approx(1.4)
-    for key in ("level_constant", "porosity_mesh", "porosity_voxel", "strut_um_111",
-                "pore_um_111", "strut_um_sphere", "pore_um_sphere",
-                "surface_area_per_volume_per_mm"):
+    for key in (
+        "level_constant",
+        "porosity_mesh",
+        "porosity_voxel",
+        "strut_um_111",
+        "pore_um_111",
+        "strut_um_sphere",
+        "pore_um_sphere",
+        "surface_area_per_volume_per_mm",
+    ):
         assert key in rows[0]
     for r in rows:
         assert abs(r["porosity_mesh"] - gy.paper_porosity_from_c(r["level_constant"])) < 0.005
@@ -62,8 +69,9 @@ def test_cli_sweep_json_rows_and_fits():
 
 def test_cli_plot_and_spheres(tmp_path):
     out = tmp_path / "fig.png"
-    p = run_cli("measure", "--grid", "33", "--steps", "2", "--plot", str(out), "--json", "-q",
-                check=True)
+    p = run_cli(
+        "measure", "--grid", "33", "--steps", "2", "--plot", str(out), "--json", "-q", check=True
+    )
     rows = json.loads(p.stdout)["rows"]
     assert all(r["pore_um_sphere"] > 0 and r["strut_um_sphere"] > 0 for r in rows)
     assert out.stat().st_size > 10_000 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -127,8 +135,13 @@ def test_line_chords_of_a_sine():
 def test_diagonal_samples_are_grid_samples():
     """On an odd node grid the [111] line samples are the grid's (i, i, i) samples."""
     grid = 21
-    vals, step = feature_line_samples(GYROID, "network", 0.3, type("L", (), {
-        "norm": math.sqrt(3), "points": lambda self, s: (s, s, s)})(), grid)
+    vals, step = feature_line_samples(
+        GYROID,
+        "network",
+        0.3,
+        type("L", (), {"norm": math.sqrt(3), "points": lambda self, s: (s, s, s)})(),
+        grid,
+    )
     cube = _reference_cell(0.3, grid)
     diag = np.array([cube[i, i, i] for i in range(grid - 1)])
     assert np.allclose(vals, diag, atol=1e-5)

@@ -136,8 +136,12 @@ def test_flipped_and_inconsistent_normals_give_byte_identical_layers(tmp_path):
     orient = {"rx": 20, "ry": 0, "rz": 15}
     for a, b in (("ok.stl", "flipped.stl"), ("torus.stl", "torus_mixed.stl")):
         la, lb = (
-            _layers(_setup(tmp_path, _job(tmp_path, {"mesh": {"path": name}}, scaffold=sc,
-                                          orientation=orient)))
+            _layers(
+                _setup(
+                    tmp_path,
+                    _job(tmp_path, {"mesh": {"path": name}}, scaffold=sc, orientation=orient),
+                )
+            )
             for name in (a, b)
         )
         assert la.any()
@@ -149,8 +153,9 @@ def test_flipped_mesh_cli_archives_have_identical_layer_pngs(tmp_path, write_job
     flipped = _small_vertebra(tmp_path, lambda f: f[:, ::-1], "flipped.stl")
     names = []
     for path in (ok, flipped):
-        job = _job(tmp_path, {"mesh": {"path": path.name}},
-                   scaffold={"pore_um": 700, "strut_um": 200})
+        job = _job(
+            tmp_path, {"mesh": {"path": path.name}}, scaffold={"pore_um": 700, "strut_um": 200}
+        )
         job["output"] = {"path": f"{path.stem}.zip"}
         run_cli("build", write_job(job, path.stem), "-q", check=True)
         names.append(tmp_path / f"{path.stem}.zip")
@@ -205,9 +210,14 @@ def test_formats_and_units_load_the_same_part(tmp_path):
     half.apply_scale(2.0)
     half.export(tmp_path / "v_x2.stl")
     ref = None
-    for path, units, scale in [("v.stl", "mm", 1.0), ("v_ascii.stl", "mm", 1.0),
-                               ("v.obj", "mm", 1.0), ("v.ply", "mm", 1.0),
-                               ("v_cm.stl", "cm", 1.0), ("v_x2.stl", "mm", 0.5)]:
+    for path, units, scale in [
+        ("v.stl", "mm", 1.0),
+        ("v_ascii.stl", "mm", 1.0),
+        ("v.obj", "mm", 1.0),
+        ("v.ply", "mm", 1.0),
+        ("v_cm.stl", "cm", 1.0),
+        ("v_x2.stl", "mm", 0.5),
+    ]:
         job = _job(tmp_path, {"mesh": {"path": path, "units": units, "scale": scale}})
         layers = _layers(_setup(tmp_path, job))
         if ref is None:
@@ -268,8 +278,12 @@ def test_lattice_frame_and_origin_for_meshes(tmp_path, frame):
     path = _small_vertebra(tmp_path)
     origin = [0.3, -0.2, 0.45]
     sc = {"pore_um": 700, "strut_um": 200, "frame": frame, "origin_mm": origin}
-    job = _job(tmp_path, {"mesh": {"path": path.name}}, scaffold=sc,
-               orientation={"rx": 35, "ry": -20, "rz": 10})
+    job = _job(
+        tmp_path,
+        {"mesh": {"path": path.name}},
+        scaffold=sc,
+        orientation={"rx": 35, "ry": -20, "rz": 10},
+    )
     _naive_check(_setup(tmp_path, job), frame == "part", origin)
 
 
@@ -279,11 +293,18 @@ def test_machine_frame_lattice_does_not_turn_with_the_part(tmp_path):
     for frame in ("part", "machine"):
         for rz in (0, 30):
             sc = {"pore_um": 700, "strut_um": 200, "frame": frame}
-            job = _job(tmp_path, {"mesh": {"path": "cube.stl"}}, scaffold=sc,
-                       orientation={"rx": 0, "ry": 0, "rz": rz}, layer_um=200)
+            job = _job(
+                tmp_path,
+                {"mesh": {"path": "cube.stl"}},
+                scaffold=sc,
+                orientation={"rx": 0, "ry": 0, "rz": rz},
+                layer_um=200,
+            )
             s = Slicer(_setup(tmp_path, job))
-            win = s.window_mask(20)[s.height // 2 - 30 - s.r0 : s.height // 2 + 30 - s.r0,
-                                    s.width // 2 - 30 - s.c0 : s.width // 2 + 30 - s.c0]
+            win = s.window_mask(20)[
+                s.height // 2 - 30 - s.r0 : s.height // 2 + 30 - s.r0,
+                s.width // 2 - 30 - s.c0 : s.width // 2 + 30 - s.c0,
+            ]
             out[frame, rz] = win
     assert np.array_equal(out["machine", 0], out["machine", 30])  # centre: inside both cubes
     assert not np.array_equal(out["part", 0], out["part", 30])

@@ -23,9 +23,15 @@ def _job(tmp_path, boundary="prune", supports=True, base=True, copies=6, name="s
         "name": name,
         "printer": "envisiontec-perfactory-p3-mini-multilens",
         "printer_overrides": SMALL,
-        "parts": [{"name": "cube", "object": {"box": {"size_mm": [5, 5, 5]}},
-                   "scaffold": {"pore_um": 1400, "strut_um": 400}, "orientation": 45,
-                   "copies": copies}],
+        "parts": [
+            {
+                "name": "cube",
+                "object": {"box": {"size_mm": [5, 5, 5]}},
+                "scaffold": {"pore_um": 1400, "strut_um": 400},
+                "orientation": 45,
+                "copies": copies,
+            }
+        ],
         "supports": {"enabled": supports},
         "boundary": boundary,
         "output": {"path": f"{name}.zip"},
@@ -79,23 +85,30 @@ def test_without_supports_keep_reports_classified_islands(tmp_path):
 
 def test_eight_copies_placed_inside_without_overlap_every_time(tmp_path):
     data = yaml.safe_load(_job(tmp_path, copies=8, base=False).read_text())
-    data["printer_overrides"] = {"projector": {"resolution_px": [800, 500]},
-                                 "build": {"area_mm": [40, 25]}}
+    data["printer_overrides"] = {
+        "projector": {"resolution_px": [800, 500]},
+        "build": {"area_mm": [40, 25]},
+    }
     spec, base = parse_job(data, tmp_path)
     a = resolve(spec, base).setup
     b = resolve(spec, base).setup
     boxes = [(p.setup.placement.lo, p.setup.placement.hi) for p in a.parts]
     assert len(boxes) == 8
     again = [(p.setup.placement.lo, p.setup.placement.hi) for p in b.parts]
-    assert all(np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1])
-               for x, y in zip(boxes, again, strict=True))
+    assert all(
+        np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1])
+        for x, y in zip(boxes, again, strict=True)
+    )
     for lo, hi in boxes:
         assert lo[0] >= 0 and lo[1] >= 0 and hi[0] <= 40 and hi[1] <= 25
     for i in range(8):
         for j in range(i + 1, 8):
             (li, hi_), (lj, hj) = boxes[i], boxes[j]
-            assert hi_[0] + 2 <= lj[0] + 1e-9 or hj[0] + 2 <= li[0] + 1e-9 or (
-                hi_[1] + 2 <= lj[1] + 1e-9 or hj[1] + 2 <= li[1] + 1e-9)
+            assert (
+                hi_[0] + 2 <= lj[0] + 1e-9
+                or hj[0] + 2 <= li[0] + 1e-9
+                or (hi_[1] + 2 <= lj[1] + 1e-9 or hj[1] + 2 <= li[1] + 1e-9)
+            )
 
 
 def test_plate_that_does_not_fit_names_the_parts(tmp_path):
@@ -107,16 +120,25 @@ def test_plate_that_does_not_fit_names_the_parts(tmp_path):
 
 
 def test_single_object_jobs_keep_the_single_part_path(tmp_path):
-    spec, base = parse_job({"name": "one", "printer": "envisiontec-perfactory-p3-mini-multilens",
-                            "object": {"box": {"size_mm": [2, 2, 2]}}}, tmp_path)
+    spec, base = parse_job(
+        {
+            "name": "one",
+            "printer": "envisiontec-perfactory-p3-mini-multilens",
+            "object": {"box": {"size_mm": [2, 2, 2]}},
+        },
+        tmp_path,
+    )
     assert isinstance(resolve(spec, base).setup, SliceSetup)
 
 
-@pytest.mark.parametrize("extra,msg", [
-    ({"object": {"box": {"size_mm": [1, 1, 1]}}}, "exactly one of object"),
-    ({"orientation": 45}, "inside each part"),
-    ({"supports": {"tip_diameter_mm": 1.0}}, "tip_diameter_mm"),
-])
+@pytest.mark.parametrize(
+    "extra,msg",
+    [
+        ({"object": {"box": {"size_mm": [1, 1, 1]}}}, "exactly one of object"),
+        ({"orientation": 45}, "inside each part"),
+        ({"supports": {"tip_diameter_mm": 1.0}}, "tip_diameter_mm"),
+    ],
+)
 def test_bad_plate_jobs_are_clear_errors(tmp_path, extra, msg):
     data = yaml.safe_load(_job(tmp_path).read_text())
     data.update(extra)

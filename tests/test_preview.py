@@ -18,9 +18,12 @@ from .conftest import EXAMPLES, run_cli
 
 
 def _job(**kw) -> dict:
-    job = {"name": "pv", "printer": "generic-dlp-1080p",
-           "object": {"box": {"size_mm": [3, 3, 3]}},
-           "scaffold": {"pore_um": 1400, "strut_um": 400}}
+    job = {
+        "name": "pv",
+        "printer": "generic-dlp-1080p",
+        "object": {"box": {"size_mm": [3, 3, 3]}},
+        "scaffold": {"pore_um": 1400, "strut_um": 400},
+    }
     job.update(kw)
     return job
 
@@ -43,8 +46,7 @@ def test_preview_stl_is_closed_matches_the_estimate_and_the_design_volume(tmp_pa
 @pytest.mark.parametrize("suffix", [".glb", ".3mf"])
 def test_preview_other_formats_load_back(tmp_path, write_job, suffix):
     out = tmp_path / f"part{suffix}"
-    run_cli("preview", write_job(_job(orientation=45)), "-o", out, "--voxel-um", "100",
-            check=True)
+    run_cli("preview", write_job(_job(orientation=45)), "-o", out, "--voxel-um", "100", check=True)
     if suffix == ".3mf":  # read the package as a 3MF consumer does (no lxml here)
         with zipfile.ZipFile(out) as z:
             assert {"[Content_Types].xml", "_rels/.rels", "3D/3dmodel.model"} <= set(z.namelist())
@@ -52,8 +54,9 @@ def test_preview_other_formats_load_back(tmp_path, write_job, suffix):
         ns = {"m": "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"}
         assert root.get("unit") == "millimeter"
         v = [[float(e.get(k)) for k in "xyz"] for e in root.iterfind(".//m:vertex", ns)]
-        f = [[int(e.get(k)) for k in ("v1", "v2", "v3")]
-             for e in root.iterfind(".//m:triangle", ns)]
+        f = [
+            [int(e.get(k)) for k in ("v1", "v2", "v3")] for e in root.iterfind(".//m:triangle", ns)
+        ]
         assert root.find(".//m:build/m:item", ns).get("objectid") == "1"
         m = trimesh.Trimesh(v, f)
     else:
@@ -71,8 +74,18 @@ def test_preview_refuses_above_the_limit_unless_forced(tmp_path, write_job):
     assert "expected about" in err[0]
     assert err[-1].startswith("error: --voxel-um:") and "--force" in err[-1]
     assert out.read_bytes() == b"old"  # nothing written
-    run_cli("preview", job, "-o", out, "--voxel-um", "100", "--max-triangles", "1000",
-            "--force", check=True)
+    run_cli(
+        "preview",
+        job,
+        "-o",
+        out,
+        "--voxel-um",
+        "100",
+        "--max-triangles",
+        "1000",
+        "--force",
+        check=True,
+    )
     assert trimesh.load(out).is_watertight
     assert not list(tmp_path.glob("*.partial"))
 
@@ -81,9 +94,13 @@ def test_preview_of_mesh_object_with_skin_is_solid_near_the_surface(tmp_path):
     m = trimesh.load(EXAMPLES / "data" / "vertebra-L2-verse004.stl")
     m.apply_scale(0.1)
     m.export(tmp_path / "v.stl")
-    spec, base = parse_job(_job(object={"mesh": {"path": "v.stl"}},
-                                scaffold={"pore_um": 1400, "strut_um": 400, "skin_um": 300}),
-                           tmp_path)
+    spec, base = parse_job(
+        _job(
+            object={"mesh": {"path": "v.stl"}},
+            scaffold={"pore_um": 1400, "strut_um": 400, "skin_um": 300},
+        ),
+        tmp_path,
+    )
     grid = PreviewGrid(resolve(spec, base).setup, 0.1)
     mesh = grid.mesh()
     assert mesh.is_watertight

@@ -70,8 +70,11 @@ def test_pulled_cable_mid_upload_exits_1(tmp_path):
 
 def test_killed_host_mid_print_leaves_light_off(job, tmp_path):
     with MockPrinter(tmp_path, time_scale=10.0) as m:  # slow enough that the exposure lasts
-        p = subprocess.Popen([*DLPPREP, "print", str(job), "--port", m.port],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        p = subprocess.Popen(
+            [*DLPPREP, "print", str(job), "--port", m.port],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         try:
             for _ in range(3000):
                 if m.light_on:
@@ -105,9 +108,12 @@ def test_unopenable_port_exits_1(job):
 
 
 def test_mock_printer_command_prints_its_port(tmp_path):
-    p = subprocess.Popen([*DLPPREP, "mock-printer", "--storage", str(tmp_path),
-                          "--log", str(tmp_path / "log.json")],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [*DLPPREP, "mock-printer", "--storage", str(tmp_path), "--log", str(tmp_path / "log.json")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         port = p.stdout.readline().strip()
         assert port.startswith("/dev/")

@@ -90,8 +90,9 @@ def test_lost_oks_and_delays_are_recovered(archives, tmp_path):
     job.layers = job.layers[:15]
     # noack costs one host timeout each; keep exposures short in real time with a fast clock
     with MockPrinter(tmp_path, "noack=25,delay=30:0.1,seed=5", time_scale=1e5) as m:
-        s = connect(m.port, load_printer("generic-dlp-1080p", {"serial": {"timeout_s": 0.2}})
-                    .serial)
+        s = connect(
+            m.port, load_printer("generic-dlp-1080p", {"serial": {"timeout_s": 0.2}}).serial
+        )
         try:
             PrintRunner(s.link, job).run()
         finally:

@@ -20,11 +20,15 @@ from dlpprep.printer.protocol import (
 )
 from dlpprep.printer.transport import SerialTransport
 
-gcode_text = st.text(
-    alphabet=st.characters(min_codepoint=32, max_codepoint=126, blacklist_characters="*;"),
-    min_size=1,
-    max_size=60,
-).map(str.strip).filter(bool)
+gcode_text = (
+    st.text(
+        alphabet=st.characters(min_codepoint=32, max_codepoint=126, blacklist_characters="*;"),
+        min_size=1,
+        max_size=60,
+    )
+    .map(str.strip)
+    .filter(bool)
+)
 
 
 def test_checksum_known_values():

@@ -45,8 +45,10 @@ def test_block_layout(payload, seq):
     assert data[: len(payload)] == payload and crc16(data) == int.from_bytes(b[-2:], "big")
 
 
-@given(st.text(alphabet="abcdefghijklmnopqrstuvwxyz0123456789._-", min_size=1, max_size=60),
-       st.integers(0, 2**40))
+@given(
+    st.text(alphabet="abcdefghijklmnopqrstuvwxyz0123456789._-", min_size=1, max_size=60),
+    st.integers(0, 2**40),
+)
 def test_header_roundtrip(name, size):
     assert parse_header(header_payload(name, size) + b"\0" * 10) == (name, size)
 
@@ -184,7 +186,9 @@ def test_5mb_upload_to_lrzsz_rb_is_byte_identical(tmp_path: Path):
     # rb wants a relative output path (its cwd); a plain pty pair loses the last ACK, socat not
     proc = subprocess.Popen(
         ["socat", f"pty,raw,echo=0,link={link}", "EXEC:rb --ymodem -y -q --delay-startup 1"],
-        cwd=rx, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        cwd=rx,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     try:
         deadline = time.monotonic() + 10

@@ -80,9 +80,9 @@ def test_profiles_cli_list_and_show():
 def test_wheel_ships_the_profiles(tmp_path: Path):
     """An installed (not editable) dlpprep must find profiles/: they are in the wheel."""
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
-         "-w", str(tmp_path), str(REPO)],
-        check=True, capture_output=True,
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(REPO)],
+        check=True,
+        capture_output=True,
     )
     wheel = next(tmp_path.glob("dlpprep-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()

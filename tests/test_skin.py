@@ -24,8 +24,9 @@ def _blobs(shape=(30, 44, 40), seed=1) -> np.ndarray:
     """A lumpy object with a cavity: union of random balls minus one."""
     rng = np.random.default_rng(seed)
     z, y, x = (np.arange(n)[:, None, None] for n in shape)
-    z, y, x = np.broadcast_arrays(z * SPACING[0], y.reshape(1, -1, 1) * SPACING[1],
-                                  x.reshape(1, 1, -1) * SPACING[2])
+    z, y, x = np.broadcast_arrays(
+        z * SPACING[0], y.reshape(1, -1, 1) * SPACING[1], x.reshape(1, 1, -1) * SPACING[2]
+    )
     inside = np.zeros(shape, dtype=bool)
     for _ in range(6):
         c = rng.uniform([0.4, 0.4, 0.4], [1.1, 1.4, 1.6])
@@ -51,15 +52,23 @@ def _reference(inside: np.ndarray, faces=("top", "bottom", "sides")) -> np.ndarr
             target[:-1] |= out[:-1] & pad[1:]
         if "sides" in faces:
             target |= out & ndimage.binary_dilation(
-                pad, structure=np.array([[[0, 0, 0], [0, 0, 0], [0, 0, 0]],
-                                         [[0, 1, 0], [1, 1, 1], [0, 1, 0]],
-                                         [[0, 0, 0], [0, 0, 0], [0, 0, 0]]], bool))
+                pad,
+                structure=np.array(
+                    [
+                        [[0, 0, 0], [0, 0, 0], [0, 0, 0]],
+                        [[0, 1, 0], [1, 1, 1], [0, 1, 0]],
+                        [[0, 0, 0], [0, 0, 0], [0, 0, 0]],
+                    ],
+                    bool,
+                ),
+            )
     d = ndimage.distance_transform_edt(~target, sampling=SPACING)
     return d[12:-12, 12:-12, 12:-12]
 
 
-@pytest.mark.parametrize("faces", [("top", "bottom", "sides"), ("top", "bottom"), ("sides",),
-                                   ("top",)])
+@pytest.mark.parametrize(
+    "faces", [("top", "bottom", "sides"), ("top", "bottom"), ("sides",), ("top",)]
+)
 def test_streamed_skin_equals_full_3d_distance_transform(faces):
     inside = _blobs()
     t = 0.2137
@@ -80,8 +89,9 @@ def _build_layers(tmp_path: Path, job: dict):
     setup = resolve(spec, base).setup
     s = Slicer(setup)
     solid = np.stack([s.window_mask(k) > 0 for k in range(setup.layer_count)])
-    inside = np.stack([s.object_inside(setup.layer_z(k), s.xs, s.ys)
-                       for k in range(setup.layer_count)])
+    inside = np.stack(
+        [s.object_inside(setup.layer_z(k), s.xs, s.ys) for k in range(setup.layer_count)]
+    )
     return setup, solid, inside
 
 
@@ -94,12 +104,17 @@ def _vertebra(tmp_path: Path, scale=0.2) -> str:
 
 @pytest.mark.parametrize("obj", ["mesh", "sphere"])
 def test_every_voxel_within_the_skin_depth_is_solid(tmp_path, obj):
-    o = {"mesh": {"path": _vertebra(tmp_path)}} if obj == "mesh" else {
-        "sphere": {"diameter_mm": 12}}
+    o = (
+        {"mesh": {"path": _vertebra(tmp_path)}}
+        if obj == "mesh"
+        else {"sphere": {"diameter_mm": 12}}
+    )
     job = {
-        "name": "skin", "printer": "generic-dlp-1080p",
+        "name": "skin",
+        "printer": "generic-dlp-1080p",
         "printer_overrides": small_printer(200, 180, 100.0),
-        "object": o, "layer_um": 100,
+        "object": o,
+        "layer_um": 100,
         "scaffold": {"pore_um": 1400, "strut_um": 400, "skin_um": 300},
         "orientation": {"rx": 30, "ry": 0, "rz": 10},
     }
@@ -117,9 +132,11 @@ def test_every_voxel_within_the_skin_depth_is_solid(tmp_path, obj):
 
 def test_porosity_inside_the_object_without_skin_is_the_designs(tmp_path):
     job = {
-        "name": "noskin", "printer": "generic-dlp-1080p",
+        "name": "noskin",
+        "printer": "generic-dlp-1080p",
         "printer_overrides": small_printer(200, 180, 100.0),
-        "object": {"mesh": {"path": _vertebra(tmp_path)}}, "layer_um": 100,
+        "object": {"mesh": {"path": _vertebra(tmp_path)}},
+        "layer_um": 100,
         "scaffold": {"pore_um": 1400, "strut_um": 400},
     }
     setup, solid, inside = _build_layers(tmp_path, job)
@@ -129,13 +146,16 @@ def test_porosity_inside_the_object_without_skin_is_the_designs(tmp_path):
 
 def test_skin_faces_top_bottom_leaves_the_sides_open(tmp_path):
     base = {
-        "name": "lid", "printer": "generic-dlp-1080p",
+        "name": "lid",
+        "printer": "generic-dlp-1080p",
         "printer_overrides": small_printer(100, 100, 100.0),
-        "object": {"box": {"size_mm": [8, 8, 3]}}, "layer_um": 100,
+        "object": {"box": {"size_mm": [8, 8, 3]}},
+        "layer_um": 100,
     }
     sc = {"pore_um": 1400, "strut_um": 400, "skin_um": 300}
-    _, lid, inside = _build_layers(tmp_path, {**base, "scaffold": {**sc,
-                                                                  "skin_faces": ["top", "bottom"]}})
+    _, lid, inside = _build_layers(
+        tmp_path, {**base, "scaffold": {**sc, "skin_faces": ["top", "bottom"]}}
+    )
     _, full, _ = _build_layers(tmp_path, {**base, "scaffold": sc})
     _, none, _ = _build_layers(tmp_path, {**base, "scaffold": {"pore_um": 1400, "strut_um": 400}})
     n = len(inside)
@@ -143,20 +163,29 @@ def test_skin_faces_top_bottom_leaves_the_sides_open(tmp_path):
     for k in (0, 1, 2, n - 3, n - 2, n - 1):  # 300 µm lid and floor: solid over the whole box
         assert np.array_equal(lid[k], inside[k]) and np.array_equal(full[k], inside[k])
     mid = slice(4, n - 4)
-    ring = inside[mid] & ~ndimage.binary_erosion(inside[mid], iterations=3,
-                                                 structure=np.ones((1, 3, 3), bool))
+    ring = inside[mid] & ~ndimage.binary_erosion(
+        inside[mid], iterations=3, structure=np.ones((1, 3, 3), bool)
+    )
     assert full[mid][ring].all()  # the full skin closes the sides
     assert np.array_equal(lid[mid], none[mid])  # the lid skin leaves them as the lattice cut
     assert 1 - lid[mid][ring].mean() > 0.5
 
 
 def test_skin_keys_in_the_job_file(tmp_path, write_job):
-    job = {"name": "k", "printer": "generic-dlp-1080p",
-           "printer_overrides": small_printer(60, 60, 100.0),
-           "object": {"box": {"size_mm": [4, 4, 1]}}, "layer_um": 100,
-           "output": {"path": str(tmp_path / "k.zip")},
-           "scaffold": {"pore_um": 1400, "strut_um": 400, "skin_um": 200,
-                        "skin_faces": ["top", "side"]}}
+    job = {
+        "name": "k",
+        "printer": "generic-dlp-1080p",
+        "printer_overrides": small_printer(60, 60, 100.0),
+        "object": {"box": {"size_mm": [4, 4, 1]}},
+        "layer_um": 100,
+        "output": {"path": str(tmp_path / "k.zip")},
+        "scaffold": {
+            "pore_um": 1400,
+            "strut_um": 400,
+            "skin_um": 200,
+            "skin_faces": ["top", "side"],
+        },
+    }
     proc = run_cli("build", write_job(job), "-q")
     assert proc.returncode == 2 and "skin_faces" in proc.stderr
     job["scaffold"]["skin_faces"] = ["top", "sides"]

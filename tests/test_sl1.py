@@ -57,8 +57,13 @@ def _sl1s_config(path: Path) -> None:
         **_resolve(secs, "sla_print", "0.05 Normal @SL1S"),
         **_resolve(secs, "sla_material", "Prusa Orange Tough @0.05 SL1S"),
     }
-    for k in ("compatible_printers_condition", "compatible_prints_condition", "printer_notes",
-              "renamed_from", "compatible_printers"):
+    for k in (
+        "compatible_printers_condition",
+        "compatible_prints_condition",
+        "printer_notes",
+        "renamed_from",
+        "compatible_printers",
+    ):
         cfg.pop(k, None)
     cfg.update(supports_enable="0", pad_enable="0", elefant_foot_compensation="0")
     path.write_text("".join(f"{k} = {v}\n" for k, v in cfg.items()), encoding="utf-8")
@@ -66,8 +71,20 @@ def _sl1s_config(path: Path) -> None:
 
 def _box_stl(path: Path, sx: float, sy: float, sz: float) -> None:
     v = np.array([[x, y, z] for z in (0, sz) for y in (0, sy) for x in (0, sx)], float)
-    faces = [(0, 2, 1), (1, 2, 3), (4, 5, 6), (5, 7, 6), (0, 1, 4), (1, 5, 4), (2, 6, 3),
-             (3, 6, 7), (0, 4, 2), (2, 4, 6), (1, 3, 5), (3, 7, 5)]
+    faces = [
+        (0, 2, 1),
+        (1, 2, 3),
+        (4, 5, 6),
+        (5, 7, 6),
+        (0, 1, 4),
+        (1, 5, 4),
+        (2, 6, 3),
+        (3, 6, 7),
+        (0, 4, 2),
+        (2, 4, 6),
+        (1, 3, 5),
+        (3, 7, 5),
+    ]
     out = bytearray(b"\0" * 80 + struct.pack("<I", len(faces)))
     for a, b, c in faces:
         n = np.cross(v[b] - v[a], v[c] - v[a])
@@ -89,8 +106,13 @@ def _layers(z: zipfile.ZipFile) -> list[str]:
 
 def _dlpprep_box(tmp_path: Path, write_job, center=None) -> Path:
     # PrusaSlicer bed (X, Y) is dlpprep's build (Y, 128 - X): the same box turned by 90°
-    job = {"name": "box", "printer": "prusa-sl1s", "object": {"box": {"size_mm": [10, 20, 1]}},
-           "orientation": {"rz": 90}, "layer_um": 50}
+    job = {
+        "name": "box",
+        "printer": "prusa-sl1s",
+        "object": {"box": {"size_mm": [10, 20, 1]}},
+        "orientation": {"rz": 90},
+        "layer_um": 50,
+    }
     if center is not None:
         job["position_mm"] = [center[1], 128 - center[0]]
     out = tmp_path / "dlpprep.sl1"
@@ -119,11 +141,22 @@ def test_sl1s_box_matches_prusaslicer(tmp_path, write_job, center):
         pr = parse_ini(zr.read("prusaslicer.ini").decode())
         po = parse_ini(zo.read("prusaslicer.ini").decode())
         assert set(po) <= set(pr)
-        for k in ("display_width", "display_height", "display_pixels_x", "display_pixels_y",
-                  "display_orientation", "display_mirror_x", "display_mirror_y",
-                  "printer_technology", "printer_model"):
-            assert float(po[k]) == float(pr[k]) if k.startswith("display_w") or k.startswith(
-                "display_h") else po[k] == pr[k], k
+        for k in (
+            "display_width",
+            "display_height",
+            "display_pixels_x",
+            "display_pixels_y",
+            "display_orientation",
+            "display_mirror_x",
+            "display_mirror_y",
+            "printer_technology",
+            "printer_model",
+        ):
+            assert (
+                float(po[k]) == float(pr[k])
+                if k.startswith("display_w") or k.startswith("display_h")
+                else po[k] == pr[k]
+            ), k
         for k in (0, 10, 19):
             mode_r, size_r, box_r = _footprint(zr.read(lr[k]))
             mode_o, size_o, box_o = _footprint(zo.read(lo[k]))

@@ -12,8 +12,13 @@ def _cube45(boundary="prune", supports=True, size=10.0):
     data = {
         "name": "cube45",
         "printer": "envisiontec-perfactory-p3-mini-multilens",
-        "parts": [{"object": {"box": {"size_mm": [size] * 3}},
-                   "scaffold": {"pore_um": 1400, "strut_um": 400}, "orientation": 45}],
+        "parts": [
+            {
+                "object": {"box": {"size_mm": [size] * 3}},
+                "scaffold": {"pore_um": 1400, "strut_um": 400},
+                "orientation": 45,
+            }
+        ],
         "base": {"thickness_mm": 0.5, "margin_mm": 1.0},
         "supports": {"enabled": supports},
         "boundary": boundary,

@@ -147,9 +147,11 @@ def design_scaffold(
     if pore_definition == "inscribed_sphere" and pore_um is not None:
         return _design_sphere_pore(type, pore_um, strut_um, porosity, method, field_prefix)
     if pore_definition not in ("diagonal", "inscribed_sphere"):
-        raise DesignError(f"unknown pore definition '{pore_definition}'",
-                          field=f"{field_prefix}.pore_definition",
-                          fix="use diagonal or inscribed_sphere")
+        raise DesignError(
+            f"unknown pore definition '{pore_definition}'",
+            field=f"{field_prefix}.pore_definition",
+            fix="use diagonal or inscribed_sphere",
+        )
     if type not in ARCHITECTURES:
         raise DesignError(
             f"unknown scaffold type '{type}'",
@@ -163,8 +165,11 @@ def design_scaffold(
             field=f"{field_prefix}.method",
             fix="choose one of " + ", ".join(cal.methods),
         )
-    given = {k: v for k, v in (("pore_um", pore_um), ("strut_um", strut_um),
-                               ("porosity", porosity)) if v is not None}
+    given = {
+        k: v
+        for k, v in (("pore_um", pore_um), ("strut_um", strut_um), ("porosity", porosity))
+        if v is not None
+    }
     if len(given) < 2:
         raise DesignError(
             "give any two of pore_um, strut_um and porosity"
@@ -253,13 +258,13 @@ def _design_sphere_pore(type, pore_sphere_um, strut_um, porosity, method, field_
     except KeyError:
         raise DesignError(
             f"pore_definition inscribed_sphere is not tabulated for {type}",
-            field=f"{field_prefix}.pore_definition", fix="use pore_definition: diagonal",
+            field=f"{field_prefix}.pore_definition",
+            fix="use pore_definition: diagonal",
         ) from None
     ratio = 1.0
     d = None
     for _ in range(60):
-        d = design_scaffold(type, pore_sphere_um / ratio, strut_um, porosity, method,
-                            field_prefix)
+        d = design_scaffold(type, pore_sphere_um / ratio, strut_um, porosity, method, field_prefix)
         new = float(ratio_at(d.level_constant))
         if abs(new - ratio) < 1e-12:
             break

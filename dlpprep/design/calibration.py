@@ -43,7 +43,6 @@ from dlpprep.design.tpms import GYROID, IWP, NEOVIUS, SCHWARZ_D, SCHWARZ_P, Trig
 FieldForm = Literal["network", "sheet"]
 
 
-
 def _brentq(*args, **kwargs) -> float:
     from scipy.optimize import brentq
 
@@ -54,6 +53,7 @@ def _pchip(*args, **kwargs) -> PchipInterpolator:
     from scipy.interpolate import PchipInterpolator
 
     return PchipInterpolator(*args, **kwargs)
+
 
 def apply_field(g: np.ndarray, level: float | np.ndarray, form: str) -> np.ndarray:
     """The scaffold field from g, negative in the solid: ``g − C`` or ``|g| − t``."""
@@ -88,8 +88,11 @@ LINES: dict[str, FeatureLine] = {
     "gyroid": DIAG_111,  # g = 1.5·sin 2s (the paper's)
     "schwarz-p": DIAG_111,  # g = 3·cos s: pore node at 0, strut node at (π, π, π)
     # along [111] the D's bonds lie on the line; along [100] at y = z = π/4 g = √2·sin(s + π/4)
-    "schwarz-d": FeatureLine((0.0, math.pi / 4, math.pi / 4), (1, 0, 0),
-                             "[100] at y = z = a/8 (through the node centres)"),
+    "schwarz-d": FeatureLine(
+        (0.0, math.pi / 4, math.pi / 4),
+        (1, 0, 0),
+        "[100] at y = z = a/8 (through the node centres)",
+    ),
     # g ≡ 3 along [111] for I-WP; along the [100] edge g = −2cos²s + 4cos s + 1, 3 → −5
     "iwp": FeatureLine((0.0, 0.0, 0.0), (1, 0, 0), "[100] along the cell edge"),
     "neovius": DIAG_111,  # g = 9 cos s + 4 cos³ s
@@ -252,8 +255,7 @@ class NumericCalibration:
         por = 1.0 - solid_fraction_curve(h, levels)
         if not np.all(np.diff(por) < 0):
             raise RuntimeError(f"{self.name}: porosity table is not strictly decreasing")
-        return (_pchip(levels, por), _pchip(por[::-1], levels[::-1]),
-                levels, por)
+        return (_pchip(levels, por), _pchip(por[::-1], levels[::-1]), levels, por)
 
     def porosity_range(self) -> tuple[float, float]:
         por = self._table[3]

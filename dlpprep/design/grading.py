@@ -52,8 +52,14 @@ class Grade:
         for t in (0.0, 1.0):
             c = float(self.level_at_fraction(t))
             pore, strut = cal.sizes(c, design.period_coefficient_per_mm, design.method)
-            ends.append({"level_constant": c, "porosity": float(cal.porosity(c, design.method)),
-                         "pore_um": pore * 1000.0, "strut_um": strut * 1000.0})
+            ends.append(
+                {
+                    "level_constant": c,
+                    "porosity": float(cal.porosity(c, design.method)),
+                    "pore_um": pore * 1000.0,
+                    "strut_um": strut * 1000.0,
+                }
+            )
         out = {"quantity": self.quantity, "values": list(self.values), "ends": ends}
         if self.axis is not None:
             out["along"] = "xyz"[self.axis]
@@ -77,8 +83,9 @@ def level_table(design: Design, quantity: str, points: int = 1024) -> tuple[np.n
     order = np.argsort(q)
     q, levels = q[order], levels[order]
     if not np.all(np.diff(q) > 0):
-        raise DesignError(f"{quantity} is not monotone in the level for {design.type}",
-                          field="scaffold.grade")
+        raise DesignError(
+            f"{quantity} is not monotone in the level for {design.type}", field="scaffold.grade"
+        )
     return q, levels
 
 
@@ -109,8 +116,7 @@ def make_grade(
             )
     if along is not None:
         k = AXES[along]
-        return Grade(quantity, tuple(values), k, (float(part_lo[k]), float(part_hi[k])), None,
-                     q, c)
+        return Grade(quantity, tuple(values), k, (float(part_lo[k]), float(part_hi[k])), None, q, c)
     return Grade(quantity, tuple(values), None, None, float(from_surface_mm), q, c)
 
 
@@ -124,22 +130,33 @@ def solve_scaffold(sc, field_prefix: str = "scaffold") -> Design:
 
     pore_def = getattr(sc, "pore_definition", "diagonal")
     if sc.grade is None:
-        return design_scaffold(sc.type, sc.pore_um, sc.strut_um, sc.porosity, sc.method,
-                               field_prefix, pore_definition=pore_def)
+        return design_scaffold(
+            sc.type,
+            sc.pore_um,
+            sc.strut_um,
+            sc.porosity,
+            sc.method,
+            field_prefix,
+            pore_definition=pore_def,
+        )
     g = sc.grade
     mid = 0.5 * (g.values[0] + g.values[1])
     if g.quantity == "porosity":
         if sc.porosity is not None or (sc.pore_um is None) == (sc.strut_um is None):
             raise DesignError(
                 "a porosity grade needs exactly one of pore_um or strut_um (it fixes the cell)",
-                field=f"{field_prefix}.grade", fix="remove porosity and give pore_um or strut_um",
+                field=f"{field_prefix}.grade",
+                fix="remove porosity and give pore_um or strut_um",
             )
-        return design_scaffold(sc.type, sc.pore_um, sc.strut_um, mid, sc.method, field_prefix,
-                               pore_definition=pore_def)
+        return design_scaffold(
+            sc.type, sc.pore_um, sc.strut_um, mid, sc.method, field_prefix, pore_definition=pore_def
+        )
     if sc.pore_um is not None or (sc.porosity is None) == (sc.strut_um is None):
         raise DesignError(
             "a pore grade needs exactly one of strut_um or porosity (with the midpoint pore it "
-            "fixes the cell)", field=f"{field_prefix}.grade", fix="remove pore_um",
+            "fixes the cell)",
+            field=f"{field_prefix}.grade",
+            fix="remove pore_um",
         )
     return design_scaffold(sc.type, mid, sc.strut_um, sc.porosity, sc.method, field_prefix)
 
@@ -148,8 +165,11 @@ def summary_line(grade: Grade, design: Design) -> str:
     """One line for the build summary: the range achieved at both ends of the grade."""
     d = grade.to_dict(design)
     a, b = d["ends"]
-    where = (f"along {d['along']}" if "along" in d
-             else f"over {d['from_surface_mm']:g} mm from the surface")
+    where = (
+        f"along {d['along']}"
+        if "along" in d
+        else f"over {d['from_surface_mm']:g} mm from the surface"
+    )
     return (
         f"grade: porosity {a['porosity']:.3f} → {b['porosity']:.3f} {where}; pore "
         f"{a['pore_um']:.0f} → {b['pore_um']:.0f} µm, strut {a['strut_um']:.0f} → "

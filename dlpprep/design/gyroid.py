@@ -110,38 +110,17 @@ def paper_c_from_porosity(n: float) -> float:
 
 def paper_c_from_ratio(xi: float) -> float:
     """Eq. 8: C from ξ = d_p/d_s."""
-    return (
-        -0.0006 * xi**5
-        + 0.0162 * xi**4
-        - 0.1722 * xi**3
-        + 0.9142 * xi**2
-        - 2.5329 * xi
-        + 1.7889
-    )
+    return -0.0006 * xi**5 + 0.0162 * xi**4 - 0.1722 * xi**3 + 0.9142 * xi**2 - 2.5329 * xi + 1.7889
 
 
 def paper_pore_um_2pi(c: float) -> float:
     """Eq. 9: pore size (µm) at N0 = 2π."""
-    return (
-        -11.7311 * c**5
-        - 0.1307 * c**4
-        - 1.7987 * c**3
-        + 0.2070 * c**2
-        - 186.9928 * c
-        + 433.0114
-    )
+    return -11.7311 * c**5 - 0.1307 * c**4 - 1.7987 * c**3 + 0.2070 * c**2 - 186.9928 * c + 433.0114
 
 
 def paper_strut_um_2pi(c: float) -> float:
     """Eq. 10: strut size (µm) at N0 = 2π."""
-    return (
-        11.7311 * c**5
-        - 0.0466 * c**4
-        + 1.7987 * c**3
-        + 0.0175 * c**2
-        + 186.9928 * c
-        + 433.0937
-    )
+    return 11.7311 * c**5 - 0.0466 * c**4 + 1.7987 * c**3 + 0.0175 * c**2 + 186.9928 * c + 433.0937
 
 
 def paper_porosity_from_c(c: float) -> float:

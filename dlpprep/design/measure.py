@@ -78,8 +78,15 @@ class Row:
 # ------------------------------------------------------------------------------ field on the cell
 
 
-def cell_plane(poly: TrigPolynomial, form: str, level: float, xs: np.ndarray, z: float,
-               n: float = N_CELL, ys: np.ndarray | None = None) -> np.ndarray:
+def cell_plane(
+    poly: TrigPolynomial,
+    form: str,
+    level: float,
+    xs: np.ndarray,
+    z: float,
+    n: float = N_CELL,
+    ys: np.ndarray | None = None,
+) -> np.ndarray:
     """Scaffold field (negative in the solid) on the plane at height z: rows y, columns x."""
     one, zero = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     ys = xs if ys is None else ys
@@ -88,7 +95,11 @@ def cell_plane(poly: TrigPolynomial, form: str, level: float, xs: np.ndarray, z:
 
 
 def mesh_measures(
-    poly: TrigPolynomial, form: str, level: float, grid: int, slab: int = 24,
+    poly: TrigPolynomial,
+    form: str,
+    level: float,
+    grid: int,
+    slab: int = 24,
     progress: Progress = None,
 ) -> tuple[float, float, float]:
     """(solid volume mm³, surface area mm², voxel solid fraction) of one 1 mm cell.
@@ -173,8 +184,9 @@ def line_chords(values: np.ndarray, step_mm: float) -> tuple[float, float]:
     return float(lengths[~solid_after].mean()), float(lengths[solid_after].mean())
 
 
-def feature_line_samples(poly: TrigPolynomial, form: str, level: float, line: FeatureLine,
-                         grid: int) -> tuple[np.ndarray, float]:
+def feature_line_samples(
+    poly: TrigPolynomial, form: str, level: float, line: FeatureLine, grid: int
+) -> tuple[np.ndarray, float]:
     """The field at the grid's sample spacing along the feature line over one period.
 
     For the gyroid's [111] diagonal these are exactly the grid samples (i, i, i)/(grid − 1).
@@ -189,7 +201,12 @@ def feature_line_samples(poly: TrigPolynomial, form: str, level: float, line: Fe
 
 
 def inscribed_sphere_diameter(
-    poly: TrigPolynomial, form: str, level: float, phase: str, m: int = 48, fine: int = 128,
+    poly: TrigPolynomial,
+    form: str,
+    level: float,
+    phase: str,
+    m: int = 48,
+    fine: int = 128,
     max_candidates: int = 4,
 ) -> float:
     """Diameter (mm, 1 mm cell) of the largest sphere inside the ``phase`` ("pore"|"strut").
@@ -209,7 +226,8 @@ def inscribed_sphere_diameter(
     # candidates: EDT peaks within 1.5 voxels of the maximum (the true sphere may sit at a
     # slightly lower grid peak), distinct by more than 2 voxels; each refined, the best kept
     peaks = (dist == ndimage.maximum_filter(dist, size=5, mode="wrap")) & (
-        dist >= dist.max() - 1.5 / m)
+        dist >= dist.max() - 1.5 / m
+    )
     order = np.argsort(dist[peaks])[::-1]
     cand = np.argwhere(peaks)[order]
     chosen: list[np.ndarray] = []
@@ -218,22 +236,43 @@ def inscribed_sphere_diameter(
             chosen.append(k)
         if len(chosen) == max_candidates:
             break
-    return 2.0 * max(_refine_sphere(poly, form, level, phase, np.array([t[k[2]], t[k[1]],
-                                    t[k[0]]]), float(dist[tuple(k)]), m, fine)
-                     for k in chosen)
+    return 2.0 * max(
+        _refine_sphere(
+            poly,
+            form,
+            level,
+            phase,
+            np.array([t[k[2]], t[k[1]], t[k[0]]]),
+            float(dist[tuple(k)]),
+            m,
+            fine,
+        )
+        for k in chosen
+    )
 
 
-def _refine_sphere(poly: TrigPolynomial, form: str, level: float, phase: str,
-                   start: np.ndarray, r0: float, m: int, fine: int) -> float:
+def _refine_sphere(
+    poly: TrigPolynomial,
+    form: str,
+    level: float,
+    phase: str,
+    start: np.ndarray,
+    r0: float,
+    m: int,
+    fine: int,
+) -> float:
     """Radius of the largest sphere near ``start`` against a local fine marching-cubes mesh."""
     half = r0 + 4.0 / m
     n = int(math.ceil(2.0 * half * fine)) + 1
     lo = start - half
     ax = np.arange(n) / fine
     sign = np.float32(1.0 if phase == "pore" else -1.0)
-    box = np.stack([
-        cell_plane(poly, form, level, lo[0] + ax, float(lo[2] + z), ys=lo[1] + ax) for z in ax
-    ]) * sign  # [z, y, x], > 0 in the phase
+    box = (
+        np.stack(
+            [cell_plane(poly, form, level, lo[0] + ax, float(lo[2] + z), ys=lo[1] + ax) for z in ax]
+        )
+        * sign
+    )  # [z, y, x], > 0 in the phase
     verts, _, _, _ = marching_cubes(box, 0.0, spacing=(1.0 / fine,) * 3)
     tree = cKDTree(verts[:, ::-1] + lo)  # back to (x, y, z)
 
@@ -244,9 +283,17 @@ def _refine_sphere(poly: TrigPolynomial, form: str, level: float, phase: str,
 
     best = start
     for size in (1.0 / m, 0.25 / m):  # a restart: the max-min objective is not smooth
-        res = minimize(neg_radius, best, method="Nelder-Mead",
-                       options={"xatol": 1e-6, "fatol": 1e-8, "maxiter": 2000, "initial_simplex":
-                                best + np.vstack([np.zeros(3), np.eye(3) * size])})
+        res = minimize(
+            neg_radius,
+            best,
+            method="Nelder-Mead",
+            options={
+                "xatol": 1e-6,
+                "fatol": 1e-8,
+                "maxiter": 2000,
+                "initial_simplex": best + np.vstack([np.zeros(3), np.eye(3) * size]),
+            },
+        )
         best = res.x
     return -float(res.fun)
 
@@ -259,9 +306,16 @@ def cell_plane_stack(poly: TrigPolynomial, form: str, level: float, t: np.ndarra
 # ------------------------------------------------------------------------------ a level, a sweep
 
 
-def measure_level(type: str, level: float, grid: int = 201, *, slab: int = 24,
-                  sphere_grid: int = 48, spheres: bool = True,
-                  progress: Progress = None) -> Row:
+def measure_level(
+    type: str,
+    level: float,
+    grid: int = 201,
+    *,
+    slab: int = 24,
+    sphere_grid: int = 48,
+    spheres: bool = True,
+    progress: Progress = None,
+) -> Row:
     """All measurements at one level constant (see module docstring)."""
     cal = ARCHITECTURES[type]
     poly, form = cal.poly, getattr(cal, "form", "network")
@@ -271,10 +325,12 @@ def measure_level(type: str, level: float, grid: int = 201, *, slab: int = 24,
     pore, strut = line_chords(vals, step)
     pore_c, strut_c = cal.sizes(level, N_CELL, "exact")
     if spheres:  # the EDT that locates a sphere gets ≥ 6 samples across the phase's chord
-        pore_s = inscribed_sphere_diameter(poly, form, level, "pore",
-                                           _edt_grid(sphere_grid, pore_c))
-        strut_s = inscribed_sphere_diameter(poly, form, level, "strut",
-                                            _edt_grid(sphere_grid, strut_c))
+        pore_s = inscribed_sphere_diameter(
+            poly, form, level, "pore", _edt_grid(sphere_grid, pore_c)
+        )
+        strut_s = inscribed_sphere_diameter(
+            poly, form, level, "strut", _edt_grid(sphere_grid, strut_c)
+        )
     else:
         pore_s = strut_s = math.nan
     row = Row(
@@ -302,8 +358,9 @@ def _edt_grid(base: int, chord_mm: float) -> int:
     return int(np.clip(math.ceil(6.0 / max(chord_mm, 1e-3)), base, 64))
 
 
-def default_levels(type: str, c_min: float | None = None, c_max: float | None = None,
-                   steps: int = 15) -> np.ndarray:
+def default_levels(
+    type: str, c_min: float | None = None, c_max: float | None = None, steps: int = 15
+) -> np.ndarray:
     """The sweep: the paper's C ∈ [−1.4, 1.4] for the gyroid, else 95 % of the usable range."""
     cal = ARCHITECTURES[type]
     lo, hi = getattr(cal, "level_range", (-1.5, 1.5))
@@ -314,8 +371,9 @@ def default_levels(type: str, c_min: float | None = None, c_max: float | None = 
     return np.linspace(lo_d if c_min is None else c_min, hi_d if c_max is None else c_max, steps)
 
 
-def sweep(type: str, levels: Iterable[float], grid: int = 201, *, progress: Progress = None,
-          **kw) -> list[Row]:
+def sweep(
+    type: str, levels: Iterable[float], grid: int = 201, *, progress: Progress = None, **kw
+) -> list[Row]:
     """:func:`measure_level` over ``levels``."""
     return [measure_level(type, float(c), grid, progress=progress, **kw) for c in levels]
 
@@ -328,10 +386,12 @@ def residuals(rows: list[Row]) -> dict[str, float]:
         vals = [abs(v) for v in vals if v is not None and not math.isnan(v)]
         return max(vals) if vals else math.nan
 
-    out["porosity_mesh_vs_calibration"] = mx([r.porosity_mesh - r.porosity_calibration
-                                              for r in rows])
-    out["porosity_voxel_vs_calibration"] = mx([r.porosity_voxel - r.porosity_calibration
-                                               for r in rows])
+    out["porosity_mesh_vs_calibration"] = mx(
+        [r.porosity_mesh - r.porosity_calibration for r in rows]
+    )
+    out["porosity_voxel_vs_calibration"] = mx(
+        [r.porosity_voxel - r.porosity_calibration for r in rows]
+    )
     out["pore_um_111_vs_closed"] = mx([r.pore_um_111 - r.pore_um_closed for r in rows])
     out["strut_um_111_vs_closed"] = mx([r.strut_um_111 - r.strut_um_closed for r in rows])
     if rows and rows[0].paper_porosity_eq7 is not None:
@@ -340,8 +400,10 @@ def residuals(rows: list[Row]) -> dict[str, float]:
         out["strut_um_111_vs_eq10"] = mx([r.strut_um_111 - r.paper_strut_um_eq10 for r in rows])
     out["pore_sphere_over_111_min"] = min(
         (r.pore_um_sphere / r.pore_um_111 for r in rows if not math.isnan(r.pore_um_sphere)),
-        default=math.nan)
+        default=math.nan,
+    )
     out["pore_sphere_over_111_max"] = max(
         (r.pore_um_sphere / r.pore_um_111 for r in rows if not math.isnan(r.pore_um_sphere)),
-        default=math.nan)
+        default=math.nan,
+    )
     return out

@@ -50,11 +50,17 @@ def load_trimesh(path: Path, units: str = "mm", scale: float = 1.0, field_: str 
     import trimesh
 
     if not path.is_file():
-        raise JobError(f"mesh file not found: {path}", field=f"{field_}.path",
-                       fix="check the path (relative paths are from the job file's folder)")
+        raise JobError(
+            f"mesh file not found: {path}",
+            field=f"{field_}.path",
+            fix="check the path (relative paths are from the job file's folder)",
+        )
     if path.suffix.lower() not in MESH_SUFFIXES:
-        raise JobError(f"unsupported mesh format '{path.suffix}' ({path.name})",
-                       field=f"{field_}.path", fix="use STL, OBJ or PLY")
+        raise JobError(
+            f"unsupported mesh format '{path.suffix}' ({path.name})",
+            field=f"{field_}.path",
+            fix="use STL, OBJ or PLY",
+        )
     try:
         loaded = trimesh.load(str(path), force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds on malformed files
@@ -77,7 +83,8 @@ def load_trimesh(path: Path, units: str = "mm", scale: float = 1.0, field_: str 
         if nonmanifold:
             what += f" and {nonmanifold} edges shared by more than two triangles"
         raise JobError(
-            f"mesh {path.name} is not closed: {what} after repair", field=f"{field_}.path",
+            f"mesh {path.name} is not closed: {what} after repair",
+            field=f"{field_}.path",
             fix="close the holes in a mesh editor (e.g. MeshLab: Fill Holes) and export again",
         )
     if not m.is_winding_consistent or m.volume < 0:
@@ -98,9 +105,13 @@ def even_odd_volume(m) -> float:
     for i, body in enumerate(bodies):
         x, y, z = body.vertices[0]
         depth = sum(
-            bool(scanline_fill(plane_segments(other.triangles, z), np.array([x]),
-                               np.array([y]))[0, 0])
-            for j, other in enumerate(bodies) if j != i
+            bool(
+                scanline_fill(plane_segments(other.triangles, z), np.array([x]), np.array([y]))[
+                    0, 0
+                ]
+            )
+            for j, other in enumerate(bodies)
+            if j != i
         )
         total += (-1.0) ** depth * abs(body.volume)
     return float(total)
@@ -204,7 +215,6 @@ class MeshShape:
         return signed_distance_2d(inside, _step(ys), _step(xs))
 
 
-
 def plane_segments(cand: np.ndarray, z: float) -> np.ndarray:
     """(S, 2, 2) segments where triangles ``cand`` (F, 3, 3) cross the plane at height z."""
     above = cand[:, :, 2] >= z
@@ -233,8 +243,9 @@ def _step(v: np.ndarray) -> float:
 def signed_distance_2d(inside: np.ndarray, dy: float, dx: float) -> np.ndarray:
     """Signed distance (< 0 inside) to the boundary halfway between inside and outside samples."""
     if not inside.any():
-        return np.full(inside.shape, 0.5 * min(dx, dy) + max(inside.shape) * max(dx, dy),
-                       dtype=np.float32)
+        return np.full(
+            inside.shape, 0.5 * min(dx, dy) + max(inside.shape) * max(dx, dy), dtype=np.float32
+        )
     if inside.all():
         return np.full(inside.shape, -0.5 * min(dx, dy), dtype=np.float32)
     half = 0.5 * min(dx, dy)

@@ -17,12 +17,33 @@ from dlpprep.export.common import (
 )
 
 HEADER_KEYS = (
-    "fileName", "machineType", "estimatedPrintTime", "volume", "resin", "weight",
-    "layerHeight", "resolutionX", "resolutionY", "machineX", "machineY", "machineZ",
-    "projectType", "normalExposureTime", "bottomLayExposureTime", "bottomLayerExposureTime",
-    "normalDropSpeed", "normalLayerLiftHeight", "normalLayerLiftSpeed", "bottomLayCount",
-    "bottomLayerCount", "mirror", "totalLayer", "bottomLayerLiftHeight", "bottomLayerLiftSpeed",
-    "bottomLightOffTime", "lightOffTime",
+    "fileName",
+    "machineType",
+    "estimatedPrintTime",
+    "volume",
+    "resin",
+    "weight",
+    "layerHeight",
+    "resolutionX",
+    "resolutionY",
+    "machineX",
+    "machineY",
+    "machineZ",
+    "projectType",
+    "normalExposureTime",
+    "bottomLayExposureTime",
+    "bottomLayerExposureTime",
+    "normalDropSpeed",
+    "normalLayerLiftHeight",
+    "normalLayerLiftSpeed",
+    "bottomLayCount",
+    "bottomLayerCount",
+    "mirror",
+    "totalLayer",
+    "bottomLayerLiftHeight",
+    "bottomLayerLiftSpeed",
+    "bottomLightOffTime",
+    "lightOffTime",
 )
 
 
@@ -87,6 +108,7 @@ def gcode_header(meta: ArchiveMeta, totals: ArchiveTotals) -> dict[str, str]:
         "lightOffTime": fmt_num(mo.wait_before_exposure_s, 3),
     }
     return {k: values[k] for k in HEADER_KEYS}
+
 
 def run_gcode(meta: ArchiveMeta, totals: ArchiveTotals) -> str:
     """The whole ``run.gcode``: header, start block, one block per layer, end block."""

@@ -24,8 +24,9 @@ class PngFolderWriter(ChituboxZipWriter):
         if self.path.exists() and not self.path.is_dir():
             raise ArchiveError(f"{self.path} exists and is not a folder", field="output.path")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial",
-                                         dir=self.path.parent))
+        self.tmp = Path(
+            tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent)
+        )
 
     def add_layer(self, index: int, png: bytes) -> None:
         (self.tmp / layer_name(index)).write_bytes(png)

@@ -42,9 +42,24 @@ FIRST_SLOW_LAYERS = 3  # SL1 firmware: layers exposed with expTimeFirst before t
 THUMBNAILS = ((400, 400), (800, 480))
 
 CONFIG_KEYS = (
-    "action", "expTime", "expTimeFirst", "expUserProfile", "fileCreationTimestamp", "hollow",
-    "jobDir", "layerHeight", "materialName", "numFade", "numFast", "numSlow", "printProfile",
-    "printTime", "printerModel", "printerProfile", "printerVariant", "prusaSlicerVersion",
+    "action",
+    "expTime",
+    "expTimeFirst",
+    "expUserProfile",
+    "fileCreationTimestamp",
+    "hollow",
+    "jobDir",
+    "layerHeight",
+    "materialName",
+    "numFade",
+    "numFast",
+    "numSlow",
+    "printProfile",
+    "printTime",
+    "printerModel",
+    "printerProfile",
+    "printerVariant",
+    "prusaSlicerVersion",
     "usedMaterial",
 )
 
@@ -119,11 +134,11 @@ class Sl1Writer(ArchiveWriter):
 
     def _finish(self, totals: ArchiveTotals) -> None:
         self.zip.add("config.ini", ini_text(self.config(totals)).encode("utf-8"), compress=True)
-        self.zip.add("prusaslicer.ini", ini_text(self.printer_ini()).encode("utf-8"),
-                     compress=True)
+        self.zip.add("prusaslicer.ini", ini_text(self.printer_ini()).encode("utf-8"), compress=True)
         for size in THUMBNAILS:
-            self.zip.add(f"thumbnail/thumbnail{size[0]}x{size[1]}.png",
-                         thumbnail(totals.preview_png, size))
+            self.zip.add(
+                f"thumbnail/thumbnail{size[0]}x{size[1]}.png", thumbnail(totals.preview_png, size)
+            )
         self.zip.add("dlpprep.json", dlpprep_json(self.meta, totals, self.format), compress=True)
 
     def config(self, totals: ArchiveTotals) -> dict[str, str]:

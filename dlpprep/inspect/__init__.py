@@ -42,9 +42,7 @@ def inspect_archive(
     """
     archive = path if isinstance(path, Archive) else open_archive(path)
     n = archive.layer_count
-    step = (lambda what: (lambda done: progress(what, done, n))) if progress else (
-        lambda what: None
-    )
+    step = (lambda what: lambda done: progress(what, done, n)) if progress else (lambda what: None)
     res = analyse_layers(archive, threshold, min_support_px, step("layers"))
     res.designed = _designed(archive)
     if features and res.bbox is not None:
@@ -56,18 +54,32 @@ def inspect_archive(
             cell = res.designed.get("cell_size_mm", 2 * window)
             half = math.ceil((2 * window + cell) / archive.layer_height_mm / 2)
             lo, hi = max(0, n // 2 - half), min(n, n // 2 + half + 1)
-        res.features = measure(archive.iter_layers(lo, hi), res.bbox, res.hulls,
-                               archive.pixel_pitch_um, archive.layer_height_mm, threshold,
-                               window, step("features"), first_layer=lo)
+        res.features = measure(
+            archive.iter_layers(lo, hi),
+            res.bbox,
+            res.hulls,
+            archive.pixel_pitch_um,
+            archive.layer_height_mm,
+            threshold,
+            window,
+            step("features"),
+            first_layer=lo,
+        )
     if resin is None:
         resin = _resin_from_json(archive)
     if irradiance_mw_dm2 is None:
         irradiance_mw_dm2 = _irradiance_from_json(archive)
     if resin is not None and irradiance_mw_dm2:
         res.exposure = check_exposure(
-            archive.layer_exposure_s, archive.bottom_layer_count, archive.layer_height_mm,
-            irradiance_mw_dm2, resin.penetration_depth_um, resin.critical_energy_mj_cm2,
-            resin.overcure_margin, resin.print_through_factor, resin.name,
+            archive.layer_exposure_s,
+            archive.bottom_layer_count,
+            archive.layer_height_mm,
+            irradiance_mw_dm2,
+            resin.penetration_depth_um,
+            resin.critical_energy_mj_cm2,
+            resin.overcure_margin,
+            resin.print_through_factor,
+            resin.name,
         )
     res.issues = collect_issues(res)
     return res

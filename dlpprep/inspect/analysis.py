@@ -40,8 +40,11 @@ class Island:
     centroid_px: tuple[float, float]  # (x, y) = (column, row) in image pixels
 
     def to_dict(self) -> dict:
-        return {"layer": self.layer, "pixels": self.pixels,
-                "centroid_px": [round(self.centroid_px[0], 2), round(self.centroid_px[1], 2)]}
+        return {
+            "layer": self.layer,
+            "pixels": self.pixels,
+            "centroid_px": [round(self.centroid_px[0], 2), round(self.centroid_px[1], 2)],
+        }
 
 
 @dataclass
@@ -87,8 +90,10 @@ class Analysis:
 
     @property
     def layer_porosity(self) -> list[float | None]:
-        return [None if e <= 0 else 1.0 - s / e for s, e in zip(self.solid_px, self.envelope_px,
-                                                                   strict=True)]
+        return [
+            None if e <= 0 else 1.0 - s / e
+            for s, e in zip(self.solid_px, self.envelope_px, strict=True)
+        ]
 
     @property
     def height_mm(self) -> float:
@@ -105,8 +110,11 @@ class Analysis:
             "px": {"col0": c0, "col1": c1, "row0": r0, "row1": r1},
             "min_mm": [round(c0 * px, 4), round(r0 * py, 4), round(nz[0] * h, 4)],
             "max_mm": [round(c1 * px, 4), round(r1 * py, 4), round((nz[-1] + 1) * h, 4)],
-            "size_mm": [round((c1 - c0) * px, 4), round((r1 - r0) * py, 4),
-                        round((nz[-1] + 1 - nz[0]) * h, 4)],
+            "size_mm": [
+                round((c1 - c0) * px, 4),
+                round((r1 - r0) * py, 4),
+                round((nz[-1] + 1 - nz[0]) * h, 4),
+            ],
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -141,8 +149,9 @@ class Analysis:
             "islands": [i.to_dict() for i in self.islands],
             "empty_layers": self.empty_layers,
             "border_layers": self.border_layers,
-            "over_height": bool(a.machine_z_mm is not None and self.height_mm > a.machine_z_mm
-                                + 1e-9),
+            "over_height": bool(
+                a.machine_z_mm is not None and self.height_mm > a.machine_z_mm + 1e-9
+            ),
             "features": self.features.to_dict() if self.features else None,
             "designed": self.designed or None,
             "exposure_check": self.exposure.to_dict() if self.exposure else None,
@@ -161,8 +170,9 @@ def analyse_layers(
     res = Analysis(archive, threshold)
     n = archive.layer_count
     w, h = archive.resolution_px
-    res.montage_layers = np.unique(np.linspace(0, n - 1, min(n, MONTAGE_LAYERS)).round()
-                                   .astype(int)).tolist()
+    res.montage_layers = np.unique(
+        np.linspace(0, n - 1, min(n, MONTAGE_LAYERS)).round().astype(int)
+    ).tolist()
     below: tuple[tuple[int, int, int, int], np.ndarray] | None = None  # (box, solid crop)
     bb = [h, 0, w, 0]
     for k, img in enumerate(archive.iter_layers()):
@@ -192,7 +202,8 @@ def analyse_layers(
                 c0, c1 = max(pc0, box[2]), min(pc1, box[3])
                 if r1 > r0 and c1 > c0:
                     sup[r0 - box[0] : r1 - box[0], c0 - box[2] : c1 - box[2]] = prev[
-                        r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
+                        r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0
+                    ]
             for pixels, (cx, cy) in geometry.islands(solid, sup, min_support_px):
                 res.islands.append(Island(k, pixels, (cx + box[2], cy + box[0])))
         below = (box, solid)
@@ -231,8 +242,10 @@ def raise_shape(archive: Archive, k: int, shape: tuple[int, ...]) -> None:
     from dlpprep.errors import ArchiveError
 
     w, h = archive.resolution_px
-    raise ArchiveError(f"layer {k} ({archive.layer_names[k]}) is {shape[1]} × {shape[0]} px, "
-                       f"the first layer {w} × {h}")
+    raise ArchiveError(
+        f"layer {k} ({archive.layer_names[k]}) is {shape[1]} × {shape[0]} px, "
+        f"the first layer {w} × {h}"
+    )
 
 
 def collect_issues(res: Analysis) -> list[str]:
@@ -249,17 +262,22 @@ def collect_issues(res: Analysis) -> list[str]:
     if res.empty_layers:
         out.append(f"{len(res.empty_layers)} empty layer(s): {_ranges(res.empty_layers)}")
     if res.border_layers:
-        out.append(f"solid touches the image border on {len(res.border_layers)} layer(s) "
-                   f"({_ranges(res.border_layers)}): the part may be cut off")
+        out.append(
+            f"solid touches the image border on {len(res.border_layers)} layer(s) "
+            f"({_ranges(res.border_layers)}): the part may be cut off"
+        )
     if a.machine_z_mm is not None and res.height_mm > a.machine_z_mm + 1e-9:
-        out.append(f"the job is {res.height_mm:.2f} mm tall, over the machine's "
-                   f"{a.machine_z_mm:g} mm")
+        out.append(
+            f"the job is {res.height_mm:.2f} mm tall, over the machine's {a.machine_z_mm:g} mm"
+        )
     f = res.features
     if f is not None:
         for what, um, px in (("strut", f.strut_um, f.strut_px), ("pore", f.pore_um, f.pore_px)):
             if um is not None and px is not None and px < MIN_FEATURE_PX:
-                out.append(f"realised {what} {um:.0f} µm is {px:.1f} pixels, under "
-                           f"{MIN_FEATURE_PX} pixels: it may not print")
+                out.append(
+                    f"realised {what} {um:.0f} µm is {px:.1f} pixels, under "
+                    f"{MIN_FEATURE_PX} pixels: it may not print"
+                )
     if res.exposure is not None:
         out += res.exposure.issues
     out += [f"archive: {n}" for n in a.notes]

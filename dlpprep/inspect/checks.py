@@ -48,8 +48,9 @@ def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
         )
     parts = [f"checked {res.archive.layer_count} layers"]
     if res.porosity is not None and job.design is not None:
-        parts.append(f"porosity {res.porosity:.4f} in the envelope (designed "
-                     f"{job.design.porosity:.4f})")
+        parts.append(
+            f"porosity {res.porosity:.4f} in the envelope (designed {job.design.porosity:.4f})"
+        )
     f = res.features
     if f is not None and job.design is not None:
         if f.strut_um:

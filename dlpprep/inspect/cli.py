@@ -15,23 +15,54 @@ from dlpprep.errors import DlpprepError
 @click.command()
 @click.argument("archive", type=click.Path(path_type=str))
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
-@click.option("--preview", type=click.Path(dir_okay=False, path_type=str),
-              help="write a montage of layers as PNG")
-@click.option("--report", type=click.Path(dir_okay=False, path_type=str),
-              help="write a self-contained HTML report")
-@click.option("--resin", help="resin profile (id or YAML) for the cure-depth check "
-              "(default: the job's, from dlpprep.json)")
+@click.option(
+    "--preview",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="write a montage of layers as PNG",
+)
+@click.option(
+    "--report",
+    type=click.Path(dir_okay=False, path_type=str),
+    help="write a self-contained HTML report",
+)
+@click.option(
+    "--resin",
+    help="resin profile (id or YAML) for the cure-depth check "
+    "(default: the job's, from dlpprep.json)",
+)
 @click.option("--printer", help="printer profile whose irradiance the cure-depth check uses")
 @click.option("--irradiance", type=float, help="irradiance on the build plane, mW/dm²")
-@click.option("--threshold", type=click.IntRange(1, 255), default=128, show_default=True,
-              help="grey level counted as solid for islands and feature sizes")
-@click.option("--min-support-px", type=click.IntRange(1), default=1, show_default=True,
-              help="a component resting on fewer solid pixels of the layer below is an island")
+@click.option(
+    "--threshold",
+    type=click.IntRange(1, 255),
+    default=128,
+    show_default=True,
+    help="grey level counted as solid for islands and feature sizes",
+)
+@click.option(
+    "--min-support-px",
+    type=click.IntRange(1),
+    default=1,
+    show_default=True,
+    help="a component resting on fewer solid pixels of the layer below is an island",
+)
 @click.option("--no-features", is_flag=True, help="skip the strut/pore size measurement")
 @click.option("--strict", is_flag=True, help="exit with an error when issues are found")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
-def inspect(archive, as_json, preview, report, resin, printer, irradiance, threshold,
-            min_support_px, no_features, strict, quiet) -> None:
+def inspect(
+    archive,
+    as_json,
+    preview,
+    report,
+    resin,
+    printer,
+    irradiance,
+    threshold,
+    min_support_px,
+    no_features,
+    strict,
+    quiet,
+) -> None:
     """Recompute layer count, exposure, volume, porosity and issues of a slice ARCHIVE
     (ChiTuBox zip, Prusa SL1/SL1S or PNG folder), without trusting its metadata."""
     from dlpprep.inspect import inspect_archive, open_archive
@@ -42,8 +73,14 @@ def inspect(archive, as_json, preview, report, resin, printer, irradiance, thres
     if irr is None and printer:
         irr = load_printer(printer).light.irradiance_mw_dm2
     arc = open_archive(archive)
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  console=err_console, disable=quiet, transient=True) as bar:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        console=err_console,
+        disable=quiet,
+        transient=True,
+    ) as bar:
         tasks: dict[str, int] = {}
 
         def progress(what: str, done: int, total: int) -> None:
@@ -51,9 +88,15 @@ def inspect(archive, as_json, preview, report, resin, printer, irradiance, thres
                 tasks[what] = bar.add_task(f"reading {what}", total=total)
             bar.update(tasks[what], completed=done)
 
-        res = inspect_archive(arc, resin=rp, irradiance_mw_dm2=irr, threshold=threshold,
-                              min_support_px=min_support_px, features=not no_features,
-                              progress=progress)
+        res = inspect_archive(
+            arc,
+            resin=rp,
+            irradiance_mw_dm2=irr,
+            threshold=threshold,
+            min_support_px=min_support_px,
+            features=not no_features,
+            progress=progress,
+        )
     if preview:
         from dlpprep.inspect.report import write_preview
 
@@ -67,25 +110,40 @@ def inspect(archive, as_json, preview, report, resin, printer, irradiance, thres
     else:
         _summary(res)
     if strict and res.issues:
-        raise DlpprepError(f"{len(res.issues)} print-readiness issue(s) found", field="--strict",
-                           fix="see the warnings above")
+        raise DlpprepError(
+            f"{len(res.issues)} print-readiness issue(s) found",
+            field="--strict",
+            fix="see the warnings above",
+        )
 
 
 def _summary(res) -> None:
     a = res.archive
     t = Table(title=f"{a.path.name} ({a.format})", show_header=False)
-    t.add_row("layers", f"{a.layer_count} × {a.layer_height_mm * 1000:g} µm "
-              f"= {res.height_mm:.3f} mm")
-    t.add_row("image", f"{a.resolution_px[0]} × {a.resolution_px[1]} px, pixel "
-              f"{a.pixel_pitch_um[0]:.4g} × {a.pixel_pitch_um[1]:.4g} µm")
-    t.add_row("exposure", f"{a.exposure_s:g} s, first {a.bottom_layer_count} layers "
-              f"{a.bottom_exposure_s:g} s" + (f", fade {a.fade_layers}" if a.fade_layers else ""))
-    t.add_row("solid volume", f"{res.solid_volume_mm3:.2f} mm³ "
-              f"({res.solid_volume_mm3 / 1000:.4f} ml resin)")
+    t.add_row(
+        "layers", f"{a.layer_count} × {a.layer_height_mm * 1000:g} µm = {res.height_mm:.3f} mm"
+    )
+    t.add_row(
+        "image",
+        f"{a.resolution_px[0]} × {a.resolution_px[1]} px, pixel "
+        f"{a.pixel_pitch_um[0]:.4g} × {a.pixel_pitch_um[1]:.4g} µm",
+    )
+    t.add_row(
+        "exposure",
+        f"{a.exposure_s:g} s, first {a.bottom_layer_count} layers "
+        f"{a.bottom_exposure_s:g} s" + (f", fade {a.fade_layers}" if a.fade_layers else ""),
+    )
+    t.add_row(
+        "solid volume",
+        f"{res.solid_volume_mm3:.2f} mm³ ({res.solid_volume_mm3 / 1000:.4f} ml resin)",
+    )
     if res.porosity is not None:
         des = res.designed.get("porosity")
-        t.add_row("porosity", f"{res.porosity:.4f} in the envelope"
-                  + (f" (designed {des:.4f})" if des is not None else ""))
+        t.add_row(
+            "porosity",
+            f"{res.porosity:.4f} in the envelope"
+            + (f" (designed {des:.4f})" if des is not None else ""),
+        )
     b = res.bbox_mm()
     if b:
         t.add_row("bounding box", " × ".join(f"{v:.2f}" for v in b["size_mm"]) + " mm")
@@ -96,13 +154,18 @@ def _summary(res) -> None:
             if um is not None:
                 lb = "≥ " if getattr(f, f"{what}_lower_bound") else ""
                 des = res.designed.get(f"{what}_um")
-                t.add_row(f"realised {what}", f"{lb}{um:.0f} µm ({getattr(f, what + '_px'):.1f}"
-                          " px)" + (f", designed {des:.0f} µm" if des else ""))
+                t.add_row(
+                    f"realised {what}",
+                    f"{lb}{um:.0f} µm ({getattr(f, what + '_px'):.1f}"
+                    " px)" + (f", designed {des:.0f} µm" if des else ""),
+                )
     if res.exposure is not None:
         for r in res.exposure.rows:
-            t.add_row(f"cure depth ({r.what})",
-                      f"{r.cure_depth_um:.0f} µm at {r.seconds:g} s, {r.dose_mj_cm2:.1f} mJ/cm² "
-                      f"(needs {r.required_um:.0f} µm)")
+            t.add_row(
+                f"cure depth ({r.what})",
+                f"{r.cure_depth_um:.0f} µm at {r.seconds:g} s, {r.dose_mj_cm2:.1f} mJ/cm² "
+                f"(needs {r.required_um:.0f} µm)",
+            )
     else:
         t.add_row("cure depth", "not checked (name --resin and --printer or --irradiance)")
     t.add_row("islands", str(len(res.islands)))

@@ -50,8 +50,10 @@ class ExposureCheck:
         return d
 
     def cure_depth_per_layer(self, exposures: list[float]) -> list[float]:
-        return [cure_depth_um(dose_mj_cm2(self.irradiance_mw_dm2, t), self.dp_um,
-                              self.ec_mj_cm2) for t in exposures]
+        return [
+            cure_depth_um(dose_mj_cm2(self.irradiance_mw_dm2, t), self.dp_um, self.ec_mj_cm2)
+            for t in exposures
+        ]
 
 
 def check_exposure(
@@ -79,8 +81,9 @@ def check_exposure(
         if what == "normal" and abs(t - normal_t) > 1e-9:
             what = "fade"
         e = dose_mj_cm2(irradiance_mw_dm2, t)
-        rows.append(ExposureRow(what, t, n, e, cure_depth_um(e, dp_um, ec_mj_cm2), required,
-                                through))
+        rows.append(
+            ExposureRow(what, t, n, e, cure_depth_um(e, dp_um, ec_mj_cm2), required, through)
+        )
     issues: list[str] = []
     for row in rows:
         if row.what == "fade":
@@ -99,11 +102,13 @@ def check_exposure(
                 f"{row.cure_depth_um:.0f} µm, over {print_through_factor:g} × the "
                 f"{layer_um:g} µm layer (pores and overhangs fill in below)"
             )
-    return ExposureCheck(irradiance_mw_dm2, resin, dp_um, ec_mj_cm2, layer_um, overcure_margin,
-                         rows, issues)
+    return ExposureCheck(
+        irradiance_mw_dm2, resin, dp_um, ec_mj_cm2, layer_um, overcure_margin, rows, issues
+    )
 
 
-def min_exposure_s(depth_um: float, irradiance_mw_dm2: float, dp_um: float,
-                   ec_mj_cm2: float) -> float:
+def min_exposure_s(
+    depth_um: float, irradiance_mw_dm2: float, dp_um: float, ec_mj_cm2: float
+) -> float:
     """Exposure giving cure depth ``depth_um``: ``t = Ec·exp(Cd/Dp) / (0.01·I)``."""
     return ec_mj_cm2 * math.exp(depth_um / dp_um) / (0.01 * irradiance_mw_dm2)

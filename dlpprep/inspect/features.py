@@ -54,8 +54,9 @@ class _MaxInscribed:
     def __init__(self, radius_layers: int, layer_mm: float):
         self.r = radius_layers
         self.dz2 = [(d * layer_mm) ** 2 for d in range(-radius_layers, radius_layers + 1)]
-        self.buf: deque[np.ndarray | None] = deque([None] * radius_layers,
-                                                   maxlen=2 * radius_layers + 1)
+        self.buf: deque[np.ndarray | None] = deque(
+            [None] * radius_layers, maxlen=2 * radius_layers + 1
+        )
         self.best2 = 0.0
 
     def push(self, d2: np.ndarray | None) -> None:

@@ -26,10 +26,14 @@ def hull(solid: np.ndarray) -> tuple[float, np.ndarray]:
     left = sub.argmax(axis=1)
     right = sub.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
     r = rows.astype(float)
-    pts = np.concatenate([
-        np.stack([left, r], 1), np.stack([left, r + 1], 1),
-        np.stack([right + 1.0, r], 1), np.stack([right + 1.0, r + 1], 1),
-    ]).astype(float)
+    pts = np.concatenate(
+        [
+            np.stack([left, r], 1),
+            np.stack([left, r + 1], 1),
+            np.stack([right + 1.0, r], 1),
+            np.stack([right + 1.0, r + 1], 1),
+        ]
+    ).astype(float)
     try:
         h = ConvexHull(pts)
     except QhullError:  # pragma: no cover - corner points never all lie on one line
@@ -37,8 +41,9 @@ def hull(solid: np.ndarray) -> tuple[float, np.ndarray]:
     return float(h.volume), pts[h.vertices]
 
 
-def hull_mask(vertices: np.ndarray, shape: tuple[int, int], origin: tuple[int, int] = (0, 0)
-              ) -> np.ndarray:
+def hull_mask(
+    vertices: np.ndarray, shape: tuple[int, int], origin: tuple[int, int] = (0, 0)
+) -> np.ndarray:
     """Pixels whose centre lies in the convex polygon ``vertices`` (image px), on a crop of
     ``shape`` whose top-left pixel is ``origin`` = (row, col)."""
     h, w = shape
@@ -66,8 +71,9 @@ def hull_mask(vertices: np.ndarray, shape: tuple[int, int], origin: tuple[int, i
     return (xc[None, :] >= xl[:, None]) & (xc[None, :] <= xr[:, None])
 
 
-def islands(solid: np.ndarray, below: np.ndarray | None, min_support_px: int = 1
-            ) -> list[tuple[int, tuple[float, float]]]:
+def islands(
+    solid: np.ndarray, below: np.ndarray | None, min_support_px: int = 1
+) -> list[tuple[int, tuple[float, float]]]:
     """Connected components (8-connected) of ``solid`` resting on fewer than ``min_support_px``
     solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y))."""
     if below is None or not solid.any():
@@ -104,8 +110,12 @@ def hull3d_sections(layer_vertices: list[np.ndarray]) -> list[tuple[float, np.nd
     units), so the 3-D hull is that of every vertex at both heights. Returns (area px²,
     vertices) per layer; layers outside the hull get (0, empty).
     """
-    pts = [np.column_stack([v, np.full(len(v), z)]) for k, v in enumerate(layer_vertices)
-           if len(v) for z in (k, k + 1)]
+    pts = [
+        np.column_stack([v, np.full(len(v), z)])
+        for k, v in enumerate(layer_vertices)
+        if len(v)
+        for z in (k, k + 1)
+    ]
     n = len(layer_vertices)
     empty = (0.0, np.zeros((0, 2)))
     if not pts:
@@ -113,8 +123,9 @@ def hull3d_sections(layer_vertices: list[np.ndarray]) -> list[tuple[float, np.nd
     p = np.concatenate(pts)
     zs = np.unique(p[:, 2])
     if len(zs) == 2 or np.ptp(p[:, 0]) == 0 or np.ptp(p[:, 1]) == 0:  # one slab: flat hull
-        return [(hull_of_points(p[:, :2]) if zs[0] <= k + 0.5 <= zs[-1] else empty)
-                for k in range(n)]
+        return [
+            (hull_of_points(p[:, :2]) if zs[0] <= k + 0.5 <= zs[-1] else empty) for k in range(n)
+        ]
     try:
         h = ConvexHull(p)
     except QhullError:  # pragma: no cover - degenerate stacks fall back to per-layer hulls

@@ -31,10 +31,20 @@ except ImportError:  # pragma: no cover
 SL1_FIRST_SLOW_LAYERS = 3  # SL1 firmware: layers at expTimeFirst before the fade
 # printers whose prusaslicer.ini may be missing (PrusaSlicer 2.5 PrusaResearch.ini)
 _SL1_DISPLAYS = {
-    "SL1": {"display_width": "120.96", "display_height": "68.04", "display_pixels_x": "2560",
-            "display_pixels_y": "1440", "display_orientation": "portrait"},
-    "SL1S": {"display_width": "128", "display_height": "81", "display_pixels_x": "2560",
-             "display_pixels_y": "1620", "display_orientation": "portrait"},
+    "SL1": {
+        "display_width": "120.96",
+        "display_height": "68.04",
+        "display_pixels_x": "2560",
+        "display_pixels_y": "1440",
+        "display_orientation": "portrait",
+    },
+    "SL1S": {
+        "display_width": "128",
+        "display_height": "81",
+        "display_pixels_x": "2560",
+        "display_pixels_y": "1620",
+        "display_orientation": "portrait",
+    },
 }
 
 
@@ -141,13 +151,22 @@ def open_archive(path: str | Path) -> Archive:
     if p.is_dir():
         files = {f.name: f for f in p.iterdir() if f.is_file()}
         if "run.gcode" not in files:
-            raise ArchiveError(f"{p} is a folder without run.gcode",
-                               fix="give a dlpprep PNG folder, a ChiTuBox zip or an SL1 file")
-        return _chitubox(p, "png", files["run.gcode"].read_text("utf-8", "replace"),
-                         set(files), lambda n: (p / n).read_bytes())
+            raise ArchiveError(
+                f"{p} is a folder without run.gcode",
+                fix="give a dlpprep PNG folder, a ChiTuBox zip or an SL1 file",
+            )
+        return _chitubox(
+            p,
+            "png",
+            files["run.gcode"].read_text("utf-8", "replace"),
+            set(files),
+            lambda n: (p / n).read_bytes(),
+        )
     if not zipfile.is_zipfile(p):
-        raise ArchiveError(f"{p} is not a zip archive or a PNG folder",
-                           fix="give a .zip (ChiTuBox), .sl1 (Prusa) or a PNG folder")
+        raise ArchiveError(
+            f"{p} is not a zip archive or a PNG folder",
+            fix="give a .zip (ChiTuBox), .sl1 (Prusa) or a PNG folder",
+        )
     with zipfile.ZipFile(p) as zf:
         names = set(zf.namelist())
         if "config.ini" in names:
@@ -155,8 +174,10 @@ def open_archive(path: str | Path) -> Archive:
         if "run.gcode" in names:
             gcode = zf.read("run.gcode").decode("utf-8", "replace")
             return _chitubox(p, "zip", gcode, names, zf.read)
-    raise ArchiveError(f"{p} holds neither run.gcode (ChiTuBox) nor config.ini (SL1)",
-                       fix="give a ChiTuBox zip, an SL1/SL1S file or a PNG folder")
+    raise ArchiveError(
+        f"{p} holds neither run.gcode (ChiTuBox) nor config.ini (SL1)",
+        fix="give a ChiTuBox zip, an SL1/SL1S file or a PNG folder",
+    )
 
 
 def _dlpprep_json(names: set[str], read) -> dict[str, Any] | None:
@@ -231,8 +252,7 @@ def _chitubox(path: Path, fmt: str, gcode: str, names: set[str], read) -> Archiv
             raise ArchiveError(f"run.gcode shows {missing[0]}, which is not in {path.name}")
         exposures = [s[1] for s in shown]
     else:  # header-only archives: 1.png … N.png
-        pngs = sorted((n for n in names if re.fullmatch(r"\d+\.png", n)),
-                      key=lambda n: int(n[:-4]))
+        pngs = sorted((n for n in names if re.fullmatch(r"\d+\.png", n)), key=lambda n: int(n[:-4]))
         layer_names = pngs
         exposures = []
     if not layer_names:
@@ -244,9 +264,7 @@ def _chitubox(path: Path, fmt: str, gcode: str, names: set[str], read) -> Archiv
     normal = _num(header, "normalExposureTime", default=None)
     bottom = _num(header, "bottomLayerExposureTime", "bottomLayExposureTime", default=normal)
     if not exposures or not any(exposures):
-        exposures = [
-            (bottom if k < bottom_n else normal) or 0.0 for k in range(len(layer_names))
-        ]
+        exposures = [(bottom if k < bottom_n else normal) or 0.0 for k in range(len(layer_names))]
     if normal is None:
         normal = exposures[-1]
     if bottom is None:
@@ -259,8 +277,10 @@ def _chitubox(path: Path, fmt: str, gcode: str, names: set[str], read) -> Archiv
         notes.append(f"header resolution {rx} × {ry} but layer images are {w} × {h}")
     mx, my = _num(header, "machineX"), _num(header, "machineY")
     if not mx or not my:
-        raise ArchiveError(f"{path.name}: run.gcode gives no machineX/machineY",
-                           fix="the pixel pitch cannot be known without them")
+        raise ArchiveError(
+            f"{path.name}: run.gcode gives no machineX/machineY",
+            fix="the pixel pitch cannot be known without them",
+        )
     layer_h = _num(header, "layerHeight")
     zs = [s[2] for s in shown if s[2] is not None]
     if layer_h is None and len(zs) > 1:
@@ -269,13 +289,22 @@ def _chitubox(path: Path, fmt: str, gcode: str, names: set[str], read) -> Archiv
         raise ArchiveError(f"{path.name}: no layerHeight in run.gcode")
     mirror = header.get("mirror")
     return Archive(
-        path=path, format=fmt, layer_names=layer_names, layer_height_mm=layer_h,
-        resolution_px=(w, h), pixel_pitch_um=(mx / rx * 1000.0, my / ry * 1000.0),
-        layer_exposure_s=exposures, bottom_layer_count=bottom_n, bottom_exposure_s=bottom,
-        exposure_s=normal, machine_z_mm=_num(header, "machineZ"),
+        path=path,
+        format=fmt,
+        layer_names=layer_names,
+        layer_height_mm=layer_h,
+        resolution_px=(w, h),
+        pixel_pitch_um=(mx / rx * 1000.0, my / ry * 1000.0),
+        layer_exposure_s=exposures,
+        bottom_layer_count=bottom_n,
+        bottom_exposure_s=bottom,
+        exposure_s=normal,
+        machine_z_mm=_num(header, "machineZ"),
         mirror=(mirror == "1", False) if mirror in ("0", "1") else None,
-        machine=header.get("machineType", ""), header=header,
-        dlpprep=_dlpprep_json(names, read), notes=notes,
+        machine=header.get("machineType", ""),
+        header=header,
+        dlpprep=_dlpprep_json(names, read),
+        notes=notes,
     )
 
 
@@ -311,7 +340,8 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
     cfg = parse_ini(zf.read("config.ini").decode("utf-8", "replace"))
     printer = (
         parse_ini(zf.read("prusaslicer.ini").decode("utf-8", "replace"))
-        if "prusaslicer.ini" in names else {}
+        if "prusaslicer.ini" in names
+        else {}
     )
     notes: list[str] = []
     prefix = cfg.get("jobDir", "")
@@ -334,16 +364,18 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
         dw, dh = float(disp["display_width"]), float(disp["display_height"])
         px_x, px_y = int(disp["display_pixels_x"]), int(disp["display_pixels_y"])
     except (KeyError, ValueError):
-        raise ArchiveError(f"{path.name}: no display size in prusaslicer.ini and unknown "
-                           f"printer model '{model}'") from None
+        raise ArchiveError(
+            f"{path.name}: no display size in prusaslicer.ini and unknown printer model '{model}'"
+        ) from None
     portrait = disp.get("display_orientation", "landscape") == "portrait"
     first = decode_layer(zf.read(layer_names[0]), layer_names[0])
     h, w = first.shape
     cols, rows = (px_y, px_x) if portrait else (px_x, px_y)
     size_c, size_r = (dh, dw) if portrait else (dw, dh)
     if (w, h) != (cols, rows):
-        notes.append(f"prusaslicer.ini display gives {cols} × {rows} px images, layers are "
-                     f"{w} × {h}")
+        notes.append(
+            f"prusaslicer.ini display gives {cols} × {rows} px images, layers are {w} × {h}"
+        )
     try:
         exp = float(cfg["expTime"])
         first_s = float(cfg.get("expTimeFirst", exp))
@@ -353,13 +385,21 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
         raise ArchiveError(f"{path.name}: config.ini lacks a valid {e}") from None
     mz = printer.get("max_print_height")
     return Archive(
-        path=path, format="sl1", layer_names=layer_names, layer_height_mm=layer_h,
-        resolution_px=(w, h), pixel_pitch_um=(size_c / cols * 1000.0, size_r / rows * 1000.0),
+        path=path,
+        format="sl1",
+        layer_names=layer_names,
+        layer_height_mm=layer_h,
+        resolution_px=(w, h),
+        pixel_pitch_um=(size_c / cols * 1000.0, size_r / rows * 1000.0),
         layer_exposure_s=sl1_exposures(len(layer_names), first_s, exp, fade),
         bottom_layer_count=min(SL1_FIRST_SLOW_LAYERS, len(layer_names)),
-        bottom_exposure_s=first_s, exposure_s=exp, fade_layers=fade,
+        bottom_exposure_s=first_s,
+        exposure_s=exp,
+        fade_layers=fade,
         machine_z_mm=float(mz) if mz else 150.0 if model in _SL1_DISPLAYS else None,
         mirror=(disp.get("display_mirror_x") == "1", disp.get("display_mirror_y") == "1"),
-        machine=model, header={**cfg, **{f"prusaslicer.{k}": v for k, v in printer.items()}},
-        dlpprep=_dlpprep_json(names, zf.read), notes=notes,
+        machine=model,
+        header={**cfg, **{f"prusaslicer.{k}": v for k, v in printer.items()}},
+        dlpprep=_dlpprep_json(names, zf.read),
+        notes=notes,
     )

@@ -59,8 +59,11 @@ def montage_png(res: Analysis) -> bytes:
     for ax, (k, img) in zip(axes.ravel(), tiles, strict=False):
         ax.imshow(img, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
         island = any(i.layer == k for i in res.islands)
-        ax.set_title(f"layer {k}  z {(k + 0.5) * h:.2f} mm" + ("  (island)" if island else ""),
-                     fontsize=9, color="#b00" if island else "black")
+        ax.set_title(
+            f"layer {k}  z {(k + 0.5) * h:.2f} mm" + ("  (island)" if island else ""),
+            fontsize=9,
+            color="#b00" if island else "black",
+        )
     fig.suptitle(f"{res.archive.path.name}: {res.archive.layer_count} layers", fontsize=11)
     return _png(fig)
 
@@ -109,8 +112,12 @@ def exposure_png(res: Analysis) -> bytes:
         cd = ex.cure_depth_per_layer(a.layer_exposure_s)
         ax2.plot(k, cd, color="#2a9d3a", label="cure depth (Jacobs)")
         ax2.axhline(ex.layer_um, color="#444", ls=":", label="layer")
-        ax2.axhline(ex.layer_um * (1 + ex.overcure_margin), color="#c00", ls="--",
-                    label="layer + overcure margin")
+        ax2.axhline(
+            ex.layer_um * (1 + ex.overcure_margin),
+            color="#c00",
+            ls="--",
+            label="layer + overcure margin",
+        )
         ax2.set_ylabel("µm")
         ax2.set_ylim(0, max(max(cd), ex.layer_um * 2) * 1.15)
         h1, l1 = ax.get_legend_handles_labels()
@@ -127,8 +134,10 @@ def write_preview(res: Analysis, path: str | Path) -> Path:
 
 
 def _img(data: bytes, alt: str) -> str:
-    return (f'<img alt="{html.escape(alt)}" src="data:image/png;base64,'
-            f'{base64.b64encode(data).decode()}">')
+    return (
+        f'<img alt="{html.escape(alt)}" src="data:image/png;base64,'
+        f'{base64.b64encode(data).decode()}">'
+    )
 
 
 def report_html(res: Analysis) -> str:
@@ -145,21 +154,41 @@ def report_html(res: Analysis) -> str:
 
     rows = [
         ("format", f"{a.format} ({a.machine or 'unknown printer'})"),
-        ("layers", f"{a.layer_count} × {a.layer_height_mm * 1000:g} µm = {res.height_mm:.3f} mm"
-         + (f" (machine Z {a.machine_z_mm:g} mm)" if a.machine_z_mm else "")),
-        ("image", f"{a.resolution_px[0]} × {a.resolution_px[1]} px, pixel "
-         f"{a.pixel_pitch_um[0]:.4g} × {a.pixel_pitch_um[1]:.4g} µm"),
-        ("exposure", f"{a.exposure_s:g} s; first {a.bottom_layer_count} layers "
-         f"{a.bottom_exposure_s:g} s" + (f", fade over {a.fade_layers}" if a.fade_layers else "")),
+        (
+            "layers",
+            f"{a.layer_count} × {a.layer_height_mm * 1000:g} µm = {res.height_mm:.3f} mm"
+            + (f" (machine Z {a.machine_z_mm:g} mm)" if a.machine_z_mm else ""),
+        ),
+        (
+            "image",
+            f"{a.resolution_px[0]} × {a.resolution_px[1]} px, pixel "
+            f"{a.pixel_pitch_um[0]:.4g} × {a.pixel_pitch_um[1]:.4g} µm",
+        ),
+        (
+            "exposure",
+            f"{a.exposure_s:g} s; first {a.bottom_layer_count} layers "
+            f"{a.bottom_exposure_s:g} s"
+            + (f", fade over {a.fade_layers}" if a.fade_layers else ""),
+        ),
         ("solid volume", f"{res.solid_volume_mm3:.2f} mm³ = {res.solid_volume_mm3 / 1000:.4f} ml"),
         ("envelope", f"{res.envelope_volume_mm3:.2f} mm³ (3-D convex hull of the solid)"),
-        ("porosity", fmt(res.porosity) + (f" (designed {res.designed['porosity']:.4f})"
-                                           if "porosity" in res.designed else "")),
+        (
+            "porosity",
+            fmt(res.porosity)
+            + (f" (designed {res.designed['porosity']:.4f})" if "porosity" in res.designed else ""),
+        ),
     ]
     if d["bbox"]:
         b = d["bbox"]
-        rows.append(("bounding box", " × ".join(f"{v:.3f}" for v in b["size_mm"]) + " mm at "
-                     + ", ".join(f"{v:.3f}" for v in b["min_mm"]) + " mm"))
+        rows.append(
+            (
+                "bounding box",
+                " × ".join(f"{v:.3f}" for v in b["size_mm"])
+                + " mm at "
+                + ", ".join(f"{v:.3f}" for v in b["min_mm"])
+                + " mm",
+            )
+        )
     f = res.features
     if f is not None:
         for what in ("strut", "pore"):
@@ -168,15 +197,27 @@ def report_html(res: Analysis) -> str:
             des = res.designed.get(f"{what}_um")
             if um is None:
                 continue
-            rows.append((f"realised {what}", ("≥ " if lb else "") + f"{um:.0f} µm ({px:.1f} px)"
-                         + (f", designed {des:.0f} µm [111]" if des else "")))
+            rows.append(
+                (
+                    f"realised {what}",
+                    ("≥ " if lb else "")
+                    + f"{um:.0f} µm ({px:.1f} px)"
+                    + (f", designed {des:.0f} µm [111]" if des else ""),
+                )
+            )
     if res.exposure is not None:
         for r in res.exposure.rows:
-            rows.append((f"cure depth, {r.what}", f"{r.cure_depth_um:.0f} µm at {r.seconds:g} s "
-                         f"({r.dose_mj_cm2:.1f} mJ/cm², {r.layers} layers; needs "
-                         f"{r.required_um:.0f} µm)"))
-    table = "\n".join(f"<tr><th>{e(k)}</th><td>{e(v) if isinstance(v, str) else v}</td></tr>"
-                      for k, v in rows)
+            rows.append(
+                (
+                    f"cure depth, {r.what}",
+                    f"{r.cure_depth_um:.0f} µm at {r.seconds:g} s "
+                    f"({r.dose_mj_cm2:.1f} mJ/cm², {r.layers} layers; needs "
+                    f"{r.required_um:.0f} µm)",
+                )
+            )
+    table = "\n".join(
+        f"<tr><th>{e(k)}</th><td>{e(v) if isinstance(v, str) else v}</td></tr>" for k, v in rows
+    )
     if res.issues:
         issues = "<ul class=bad>" + "".join(f"<li>{e(i)}</li>" for i in res.issues) + "</ul>"
     else:
@@ -185,11 +226,14 @@ def report_html(res: Analysis) -> str:
     if res.islands:
         items = "".join(
             f"<tr><td>{i.layer}</td><td>{i.pixels}</td><td>{i.centroid_px[0]:.1f}, "
-            f"{i.centroid_px[1]:.1f}</td></tr>" for i in res.islands[:50]
+            f"{i.centroid_px[1]:.1f}</td></tr>"
+            for i in res.islands[:50]
         )
         more = f"<p>… and {len(res.islands) - 50} more</p>" if len(res.islands) > 50 else ""
-        isl = ("<h2>Islands</h2><table class=list><tr><th>layer</th><th>pixels</th>"
-               f"<th>centroid x, y (px)</th></tr>{items}</table>{more}")
+        isl = (
+            "<h2>Islands</h2><table class=list><tr><th>layer</th><th>pixels</th>"
+            f"<th>centroid x, y (px)</th></tr>{items}</table>{more}"
+        )
     return f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
 <title>dlpprep inspect: {e(a.path.name)}</title>

@@ -108,13 +108,22 @@ def upload(archive, port, name, printer, baud, timeout, no_handshake, verbose) -
         transport, link = session.transport, session.link
     try:
         with Progress(
-            TextColumn("upload"), BarColumn(), DownloadColumn(), TransferSpeedColumn(),
-            TimeRemainingColumn(), console=_stderr(), transient=True,
+            TextColumn("upload"),
+            BarColumn(),
+            DownloadColumn(),
+            TransferSpeedColumn(),
+            TimeRemainingColumn(),
+            console=_stderr(),
+            transient=True,
         ) as bar:
             task = bar.add_task("upload", total=size)
             result = do_upload(
-                transport, archive, link=link, name=name,
-                start_command=s.upload_start_command, list_command=s.list_command,
+                transport,
+                archive,
+                link=link,
+                name=name,
+                start_command=s.upload_start_command,
+                list_command=s.list_command,
                 progress=lambda n: bar.advance(task, n),
             )
     finally:
@@ -157,33 +166,51 @@ def print_job(archive, port, stored, resume_from_layer, printer, baud, timeout, 
             )
         elif want.lower() not in {f.lower() for f in files}:
             if stored:
-                raise DlpprepError(f"the printer has no stored job {stored!r}",
-                                   fix=f"stored: {', '.join(files) or 'nothing'}")
+                raise DlpprepError(
+                    f"the printer has no stored job {stored!r}",
+                    fix=f"stored: {', '.join(files) or 'nothing'}",
+                )
             click.echo(
                 f"warning: {want} is not in the printer's storage, so M6054 finds no layer "
                 f"images; run 'dlpprep upload {archive} --port {port}' first",
                 err=True,
             )
         if stored:
-            with Progress(TextColumn("print (stored)"), BarColumn(), TimeElapsedColumn(),
-                          console=_stderr(), transient=True) as bar:
+            with Progress(
+                TextColumn("print (stored)"),
+                BarColumn(),
+                TimeElapsedColumn(),
+                console=_stderr(),
+                transient=True,
+            ) as bar:
                 task = bar.add_task("print", total=None)
                 res = run_stored(
-                    link, stored,
+                    link,
+                    stored,
                     on_progress=lambda a, b: bar.update(task, completed=a, total=b),
                 )
-            click.echo(f"stored job {stored} finished in {res.seconds:.0f} s; "
-                       f"line protocol: {link.stats.summary()}")
+            click.echo(
+                f"stored job {stored} finished in {res.seconds:.0f} s; "
+                f"line protocol: {link.stats.summary()}"
+            )
             return
         total = len(job.layers)
         with Progress(
-            TextColumn("print"), BarColumn(), MofNCompleteColumn(), TextColumn("layers"),
-            TimeElapsedColumn(), TimeRemainingColumn(), console=_stderr(), transient=True,
+            TextColumn("print"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("layers"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=_stderr(),
+            transient=True,
         ) as bar:
             task = bar.add_task("print", total=total, completed=resume_from_layer - 1)
             runner = PrintRunner(
-                link, job,
-                lift_mm=profile.motion.lift_mm, lift_speed_mm_min=profile.motion.lift_speed_mm_min,
+                link,
+                job,
+                lift_mm=profile.motion.lift_mm,
+                lift_speed_mm_min=profile.motion.lift_speed_mm_min,
                 max_z_mm=profile.build.max_height_mm,
                 on_layer=lambda layer: bar.update(task, completed=layer.number),
             )
@@ -213,22 +240,34 @@ def print_job(archive, port, stored, resume_from_layer, printer, baud, timeout, 
 
 @click.command("mock-printer")
 @click.option("--faults", default="", help="fault spec, e.g. flip=10k,drop=50k,resend=40 (docs)")
-@click.option("--storage", type=click.Path(file_okay=False, path_type=Path),
-              help="folder for uploaded files (default: a temporary one)")
+@click.option(
+    "--storage",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="folder for uploaded files (default: a temporary one)",
+)
 @click.option("--time-scale", type=float, default=1.0, help="run waits this many times faster")
-@click.option("--resend-style", type=click.Choice(["no-ok", "ok"]), default="no-ok",
-              help="'ok': follow 'Resend: n' with ok, as older firmware does")
+@click.option(
+    "--resend-style",
+    type=click.Choice(["no-ok", "ok"]),
+    default="no-ok",
+    help="'ok': follow 'Resend: n' with ok, as older firmware does",
+)
 @click.option("--no-list", is_flag=True, help="answer M20 with 'Unknown command'")
-@click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="write the event log (JSON) here when the mock exits")
+@click.option(
+    "--log",
+    "log_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="write the event log (JSON) here when the mock exits",
+)
 def mock_printer(faults, storage, time_scale, resend_style, no_list, log_path) -> None:
     """Run a simulated DLP printer on a pseudo-terminal and print its port path."""
     from dlpprep.printer.faults import Faults
     from dlpprep.printer.mock import MockPrinter
 
     spec = Faults.parse(faults)
-    m = MockPrinter(storage, spec, time_scale=time_scale, resend_style=resend_style,
-                    list_files=not no_list)
+    m = MockPrinter(
+        storage, spec, time_scale=time_scale, resend_style=resend_style, list_files=not no_list
+    )
     m.start()
     click.echo(m.port)
     sys.stdout.flush()
@@ -251,11 +290,16 @@ def mock_printer(faults, storage, time_scale, resend_style, no_list, log_path) -
         err=True,
     )
     if log_path:
-        log_path.write_text(json.dumps({
-            "events": [{"t": e.t, "kind": e.kind, **e.data} for e in m.events],
-            "exposures": [vars(x) for x in ex],
-            "stats": m.stats,
-            "light_on": m.light_on,
-        }, indent=1))
+        log_path.write_text(
+            json.dumps(
+                {
+                    "events": [{"t": e.t, "kind": e.kind, **e.data} for e in m.events],
+                    "exposures": [vars(x) for x in ex],
+                    "stats": m.stats,
+                    "light_on": m.light_on,
+                },
+                indent=1,
+            )
+        )
     if m.error:
         raise DlpprepError(f"mock printer failed: {m.error}")

@@ -223,9 +223,20 @@ class MockPrinter:
         self.stats: dict[str, int] = {
             k: 0
             for k in (
-                "bytes_in", "flipped_bits", "dropped_bytes", "lines", "checksum_errors",
-                "line_number_errors", "spurious_resends", "busy_periods", "delayed_oks",
-                "dropped_oks", "upload_naks", "uploads", "aborted_uploads", "connections",
+                "bytes_in",
+                "flipped_bits",
+                "dropped_bytes",
+                "lines",
+                "checksum_errors",
+                "line_number_errors",
+                "spurious_resends",
+                "busy_periods",
+                "delayed_oks",
+                "dropped_oks",
+                "upload_naks",
+                "uploads",
+                "aborted_uploads",
+                "connections",
             )
         }
         self.z = 0.0

@@ -38,8 +38,14 @@ def parse_firmware(lines: list[str]) -> dict[str, str]:
             continue
         keys = [
             (i, k)
-            for k in ("FIRMWARE_NAME", "SOURCE_CODE_URL", "PROTOCOL_VERSION", "MACHINE_TYPE",
-                      "EXTRUDER_COUNT", "UUID")
+            for k in (
+                "FIRMWARE_NAME",
+                "SOURCE_CODE_URL",
+                "PROTOCOL_VERSION",
+                "MACHINE_TYPE",
+                "EXTRUDER_COUNT",
+                "UUID",
+            )
             if (i := line.find(k + ":")) >= 0
         ]
         keys.sort()

@@ -40,8 +40,14 @@ def job_gcode(
     """``run.gcode`` for a ``layers``-layer job, written by the ChiTuBox writer's own code."""
     printer = load_printer(
         "generic-dlp-1080p",
-        {"motion": {"lift_mm": lift_mm, "lift_speed_mm_min": lift_speed,
-                    "retract_speed_mm_min": retract_speed, "wait_before_exposure_s": wait_s}},
+        {
+            "motion": {
+                "lift_mm": lift_mm,
+                "lift_speed_mm_min": lift_speed,
+                "retract_speed_mm_min": retract_speed,
+                "wait_before_exposure_s": wait_s,
+            }
+        },
     )
     plan = ExposurePlan(exposure_s, burn_in_layers, burn_in_s)
     meta = ArchiveMeta("synthetic", printer, layer_mm, layers, plan)

@@ -20,7 +20,9 @@ try:  # pyserial's posix flush() lets termios.error (not an OSError) escape when
     import termios
 
     _PORT_ERRORS: tuple[type[BaseException], ...] = (
-        serial.SerialException, OSError, termios.error,
+        serial.SerialException,
+        OSError,
+        termios.error,
     )
 except ImportError:  # Windows
     _PORT_ERRORS = (serial.SerialException, OSError)

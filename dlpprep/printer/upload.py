@@ -75,7 +75,7 @@ def list_storage(link: MarlinLink, command: str = "M20") -> dict[str, int | None
 
 
 def check_name(name: str) -> str:
-    if not name or any(c in name for c in " /\\\"\x00") or name.startswith("."):
+    if not name or any(c in name for c in ' /\\"\x00') or name.startswith("."):
         raise ArchiveError(
             f"storage name {name!r} is not usable on the printer",
             field="--name",
@@ -130,7 +130,12 @@ def upload(
     files = list_storage(link, list_command)
     if files is None:
         return UploadResult(
-            name, size, seconds, stats, link.stats, confirmed=False,
+            name,
+            size,
+            seconds,
+            stats,
+            link.stats,
+            confirmed=False,
             warning="the printer cannot list its storage; success rests on YMODEM's checks",
         )
     listed = {k.lower(): v for k, v in files.items()}

@@ -147,8 +147,11 @@ class YmodemSender:
                 return
             if r is None:
                 self.stats.timeouts += 1
-                log.info("YMODEM block %d: no answer in %.0f s, sending again", block[1],
-                         self.ack_timeout_s)
+                log.info(
+                    "YMODEM block %d: no answer in %.0f s, sending again",
+                    block[1],
+                    self.ack_timeout_s,
+                )
             else:
                 self.stats.naks += 1
         self.cancel()
