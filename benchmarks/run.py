@@ -27,7 +27,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from dlpprep.build import resolve  # noqa: E402
-from dlpprep.design.tpms import GYROID, separable_layer  # noqa: E402
+from dlpprep.design.lattices.gyroid import GYROID  # noqa: E402
+from dlpprep.design.tpms import separable_layer  # noqa: E402
 from dlpprep.export.png import DEFLATE_BACKEND, encode_gray  # noqa: E402
 from dlpprep.job import parse_job  # noqa: E402
 from dlpprep.slicer import Slicer  # noqa: E402

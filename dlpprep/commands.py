@@ -11,7 +11,7 @@ import yaml
 from rich.table import Table
 
 from dlpprep.console import counted_bar, err_console, out_console
-from dlpprep.design import ARCHITECTURES, design_scaffold
+from dlpprep.design import LATTICES, design_scaffold
 from dlpprep.errors import DlpprepError
 
 
@@ -32,7 +32,7 @@ def _human_bytes(n: float) -> str:
     "type_",
     default="gyroid",
     show_default=True,
-    type=click.Choice(sorted(ARCHITECTURES)),
+    type=click.Choice(sorted(LATTICES)),
     help="architecture",
 )
 @click.option(

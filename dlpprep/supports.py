@@ -142,8 +142,7 @@ def _lattice(design: Design, placement: Placement, frame: str, origin, x, y, z) 
     else:
         p = placement.rotation.T @ (b - placement.translation[:, None])
     p = p + np.asarray(origin, dtype=float)[:, None]
-    g = design.poly.evaluate(p[0], p[1], p[2], design.period_coefficient_per_mm)
-    return g - design.level_constant
+    return design.field_at(p[0], p[1], p[2])
 
 
 def plan_supports(

@@ -13,10 +13,10 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from dlpprep.cli import cli
-from dlpprep.design import ARCHITECTURES, design_scaffold
+from dlpprep.design import LATTICES, design_scaffold
 from dlpprep.design import gyroid as gy
 from dlpprep.design.calibration import DIAG_111, NumericCalibration, apply_field
-from dlpprep.design.tpms import GYROID
+from dlpprep.design.lattices.gyroid import GYROID
 from dlpprep.errors import DesignError
 from tests.conftest import small_printer
 
@@ -27,9 +27,9 @@ ALL_NEW = NEW_TYPES + SHEETS
 
 def test_registry_has_every_type_and_form():
     for t in ALL_NEW:
-        assert t in ARCHITECTURES
-    assert all(ARCHITECTURES[t].form == "sheet" for t in SHEETS)
-    assert all(ARCHITECTURES[t].form == "network" for t in NEW_TYPES)
+        assert t in LATTICES
+    assert all(LATTICES[t].form == "sheet" for t in SHEETS)
+    assert all(LATTICES[t].form == "network" for t in NEW_TYPES)
 
 
 def test_numeric_calibration_matches_gyroid_exact():
@@ -46,10 +46,10 @@ def test_closed_forms_along_the_feature_lines():
     """Schwarz D along [100] at y = z = a/8: g = √2 sin(s + π/4), so d_p + d_s = a and
     d_p = (a/2)(1 − (2/π) asin(C/√2)); Schwarz P along [111]: g = 3 cos s."""
     c, n = 0.4, 2 * math.pi
-    p, s = ARCHITECTURES["schwarz-d"].sizes(c, n)
+    p, s = LATTICES["schwarz-d"].calibration.sizes(c, n)
     assert p == pytest.approx(0.5 * (1 - 2 / math.pi * math.asin(c / math.sqrt(2))), abs=1e-10)
     assert p + s == pytest.approx(1.0, abs=1e-10)
-    p, s = ARCHITECTURES["schwarz-p"].sizes(c, n)
+    p, s = LATTICES["schwarz-p"].calibration.sizes(c, n)
     assert p == pytest.approx(math.sqrt(3) * math.acos(c / 3) / math.pi, abs=1e-10)
     assert p + s == pytest.approx(math.sqrt(3), abs=1e-10)
 
@@ -58,7 +58,7 @@ def test_closed_forms_along_the_feature_lines():
 @settings(max_examples=5, deadline=None)
 @given(frac=st.floats(0.1, 0.9), pore=st.floats(300.0, 1200.0))
 def test_any_two_of_three_round_trip(type_, frac, pore):
-    cal = ARCHITECTURES[type_]
+    cal = LATTICES[type_].calibration
     lo_p, hi_p = cal.porosity_range()
     porosity = lo_p + (hi_p - lo_p) * frac
     d = design_scaffold(type_, pore_um=pore, porosity=porosity)
@@ -96,7 +96,7 @@ def _layer_porosity(zip_path, inner_px):
 def test_each_type_builds_and_slices(type_, write_job, tmp_path):
     """A 2 × 2 × 1-cell box (1.5 mm cells, 25 µm pixels, 50 µm layers) through `dlpprep build`:
     the porosity of the sliced part, from the archive's PNGs, is the designed one."""
-    cal = ARCHITECTURES[type_]
+    cal = LATTICES[type_].calibration
     lo_p, hi_p = cal.porosity_range()
     porosity = round(0.5 * (lo_p + hi_p), 3)
     c = cal.level_from_porosity(porosity)

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from dlpprep.design import design_scaffold
 from dlpprep.design import gyroid as gy
-from dlpprep.design.tpms import GYROID
+from dlpprep.design.lattices.gyroid import GYROID
 from dlpprep.errors import DesignError
 
 from .conftest import run_cli

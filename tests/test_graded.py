@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from dlpprep.design import ARCHITECTURES, design_scaffold
+from dlpprep.design import LATTICES, design_scaffold
 from dlpprep.design.measure import inscribed_sphere_diameter
 from dlpprep.design.spheres import pore_sphere_ratio
 from dlpprep.errors import DesignError
@@ -114,10 +114,36 @@ def test_inscribed_sphere_pore_definition():
     )
     # the table agrees with a fresh measurement at an untabulated level
     c = -0.33
-    chord = ARCHITECTURES["gyroid"].sizes(c, 2 * math.pi, "exact")[0]
+    chord = LATTICES["gyroid"].calibration.sizes(c, 2 * math.pi, "exact")[0]
     fresh = inscribed_sphere_diameter(d.poly, "network", c, "pore") / chord
     assert float(pore_sphere_ratio("gyroid")(c)) == pytest.approx(fresh, abs=1e-3)
     with pytest.raises(DesignError, match="not tabulated"):
         design_scaffold(
             "gyroid-sheet", pore_um=500, porosity=0.7, pore_definition="inscribed_sphere"
         )
+
+
+def test_pore_grade_keeps_the_inscribed_sphere_definition():
+    """A pore grade read as inscribed spheres reaches the asked sphere diameters at both ends
+    (it used to be solved as [111] chords, dropping the job's pore_definition)."""
+    from types import SimpleNamespace
+
+    from dlpprep.design.grading import make_grade, solve_scaffold
+
+    grade = SimpleNamespace(quantity="pore_um", values=(600.0, 900.0))
+    sc = SimpleNamespace(
+        type="gyroid",
+        pore_um=None,
+        strut_um=300.0,
+        porosity=None,
+        method="exact",
+        pore_definition="inscribed_sphere",
+        grade=grade,
+    )
+    d = solve_scaffold(sc)
+    assert d.pore_sphere_um == pytest.approx(750.0, rel=1e-6)
+    g = make_grade(d, "pore_um", (600.0, 900.0), "z", None, np.zeros(3), np.ones(3) * 5)
+    a, b = g.to_dict(d)["ends"]
+    assert a["pore_sphere_um"] == pytest.approx(600.0, rel=2e-3)
+    assert b["pore_sphere_um"] == pytest.approx(900.0, rel=2e-3)
+    assert a["pore_um"] != pytest.approx(600.0, rel=2e-2)  # the chord differs from the sphere

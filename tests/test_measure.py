@@ -11,6 +11,7 @@ import trimesh
 from skimage.measure import marching_cubes, mesh_surface_area
 
 from dlpprep.design import gyroid as gy
+from dlpprep.design.lattices.gyroid import GYROID
 from dlpprep.design.measure import (
     N_CELL,
     cell_plane,
@@ -20,7 +21,6 @@ from dlpprep.design.measure import (
     measure_level,
     mesh_measures,
 )
-from dlpprep.design.tpms import GYROID
 from tests.conftest import run_cli
 
 PAPER_LEVELS = (-1.4, -0.7, 0.0, 0.7, 1.4)

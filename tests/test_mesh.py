@@ -12,8 +12,8 @@ import shapely
 import trimesh
 
 from dlpprep.build import resolve
+from dlpprep.design.lattices.gyroid import GYROID
 from dlpprep.design.mesh import MeshShape, load_mesh_shape, scanline_fill
-from dlpprep.design.tpms import GYROID
 from dlpprep.errors import JobError
 from dlpprep.job import parse_job
 from dlpprep.slicer import Slicer

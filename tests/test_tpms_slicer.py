@@ -10,8 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dlpprep.design import design_scaffold
+from dlpprep.design.lattices.gyroid import GYROID
 from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
-from dlpprep.design.tpms import GYROID, separable_layer
+from dlpprep.design.tpms import separable_layer
 from dlpprep.placement import orientation_matrix, place, rotation_matrix
 from dlpprep.profiles import load_printer
 from dlpprep.slicer import ImplicitShape, Slicer, SliceSetup, edge_coverage

@@ -1,5 +1,6 @@
 """Design stage: scaffold architectures (level-set lattices) and the objects they fill."""
 
-from dlpprep.design.architecture import ARCHITECTURES, Design, design_scaffold
+from dlpprep.design.architecture import Design, design_scaffold
+from dlpprep.design.lattices import LATTICES
 
-__all__ = ["ARCHITECTURES", "Design", "design_scaffold"]
+__all__ = ["LATTICES", "Design", "design_scaffold"]

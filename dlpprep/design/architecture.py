@@ -1,94 +1,24 @@
 """A scaffold architecture: level constant and period from any two of pore, strut, porosity.
 
-Each architecture type registers a :class:`Calibration` (its level-set polynomial and the
-relations between C, N and the feature sizes); :func:`design_scaffold` solves the user's "any two
-of three" for it and checks a third value when one is given.
+Each type is one record in :mod:`dlpprep.design.lattices` (its level-set polynomial, field form
+and the relations between C, N and the feature sizes); :func:`design_scaffold` solves the user's
+"any two of three" for it and checks a third value when one is given.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
-from typing import Literal, Protocol
 
-from dlpprep.design import gyroid as gy
-from dlpprep.design.calibration import numeric_calibrations
-from dlpprep.design.tpms import GYROID, TrigPolynomial
+import numpy as np
+
+from dlpprep.design.calibration import POROSITY_RANGE
+from dlpprep.design.lattices import LATTICES, Lattice, get_lattice
+from dlpprep.design.tpms import TrigPolynomial
 from dlpprep.errors import DesignError
-
-Method = Literal["exact", "paper"]
 
 # porosity consistency allowed when pore, strut and porosity are all given
 POROSITY_TOLERANCE = 0.005
-POROSITY_RANGE = (0.02, 0.98)
-
-
-class Calibration(Protocol):
-    """What an architecture type must provide (mm, rad/mm, fractions)."""
-
-    poly: TrigPolynomial
-    methods: tuple[str, ...]
-
-    def level_from_sizes(self, pore_mm: float, strut_mm: float, method: str) -> float: ...
-    def level_from_porosity(self, porosity: float, method: str) -> float: ...
-    def porosity(self, c: float, method: str) -> float: ...
-    def n_from_pore(self, c: float, pore_mm: float, method: str) -> float: ...
-    def n_from_strut(self, c: float, strut_mm: float, method: str) -> float: ...
-    def sizes(self, c: float, n: float, method: str) -> tuple[float, float]: ...
-
-
-class GyroidCalibration:
-    """Gyroid network: exact [111] relations, or the paper's fits (eq. 7–12)."""
-
-    poly = GYROID
-    methods = ("exact", "paper")
-    form = "network"
-    level_range = (-gy.C_MAX, gy.C_MAX)
-
-    def valid_level(self, c: float) -> bool:
-        return -gy.C_MAX < c < gy.C_MAX
-
-    def porosity_range(self) -> tuple[float, float]:
-        return POROSITY_RANGE
-
-    def level_from_sizes(self, pore_mm: float, strut_mm: float, method: str) -> float:
-        if method == "paper":
-            return gy.paper_c_from_ratio(pore_mm / strut_mm)
-        return gy.level_from_ratio_exact(pore_mm / strut_mm)
-
-    def level_from_porosity(self, porosity: float, method: str) -> float:
-        if method == "paper":
-            return gy.paper_c_from_porosity(porosity)
-        return gy.level_from_porosity_exact(porosity)
-
-    def porosity(self, c: float, method: str) -> float:
-        return gy.paper_porosity_from_c(c) if method == "paper" else gy.porosity_exact(c)
-
-    def n_from_pore(self, c: float, pore_mm: float, method: str) -> float:
-        if method == "paper":
-            return gy.paper_n_from_pore(c, pore_mm * 1000.0)
-        return gy.n_from_pore_exact(c, pore_mm)
-
-    def n_from_strut(self, c: float, strut_mm: float, method: str) -> float:
-        if method == "paper":
-            return gy.paper_n_from_strut(c, strut_mm * 1000.0)
-        return gy.n_from_strut_exact(c, strut_mm)
-
-    def sizes(self, c: float, n: float, method: str) -> tuple[float, float]:
-        if method == "paper":
-            scale = 2.0 * math.pi / n / 1000.0
-            return gy.paper_pore_um_2pi(c) * scale, gy.paper_strut_um_2pi(c) * scale
-        return gy.feature_sizes_exact(c, n)
-
-
-ARCHITECTURES: dict[str, Calibration] = {"gyroid": GyroidCalibration()}
-# Schwarz P, D, I-WP, Neovius networks and every sheet variant, calibrated by measurement
-ARCHITECTURES.update(numeric_calibrations())
-
-
-def field_form(type: str) -> str:
-    """``network`` (solid where g − C < 0) or ``sheet`` (solid where |g| − t < 0)."""
-    return getattr(ARCHITECTURES[type], "form", "network")
 
 
 @dataclass(frozen=True)
@@ -110,13 +40,22 @@ class Design:
         return 2.0 * math.pi / self.period_coefficient_per_mm
 
     @property
+    def lattice(self) -> Lattice:
+        """The registered type's record (polynomial, form, calibration)."""
+        return LATTICES[self.type]
+
+    @property
     def poly(self) -> TrigPolynomial:
-        return ARCHITECTURES[self.type].poly
+        return self.lattice.poly
 
     @property
     def field_form(self) -> str:
         """How the slicer turns g into the field: ``network`` g − C, ``sheet`` |g| − t."""
-        return field_form(self.type)
+        return self.lattice.form
+
+    def field_at(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """The lattice field at part coordinates (mm), negative in the solid (ungraded level)."""
+        return self.lattice.field_at(x, y, z, self.period_coefficient_per_mm, self.level_constant)
 
     def to_dict(self) -> dict[str, float | str]:
         d: dict[str, float | str] = asdict(self)
@@ -152,13 +91,8 @@ def design_scaffold(
             field=f"{field_prefix}.pore_definition",
             fix="use diagonal or inscribed_sphere",
         )
-    if type not in ARCHITECTURES:
-        raise DesignError(
-            f"unknown scaffold type '{type}'",
-            field=f"{field_prefix}.type",
-            fix="choose one of " + ", ".join(sorted(ARCHITECTURES)),
-        )
-    cal = ARCHITECTURES[type]
+    lattice = get_lattice(type, f"{field_prefix}.type")
+    cal = lattice.calibration
     if method not in cal.methods:
         raise DesignError(
             f"method '{method}' is not available for {type}",
@@ -188,7 +122,7 @@ def design_scaffold(
 
     if pore_um is not None and strut_um is not None:
         c = cal.level_from_sizes(pore_um / 1000.0, strut_um / 1000.0, method)
-        _check_level(c, field_prefix, pore_um / strut_um, cal)
+        _check_level(c, field_prefix, pore_um / strut_um, lattice)
         n = cal.n_from_pore(c, pore_um / 1000.0, method)
         implied = cal.porosity(c, method)
         if porosity is not None and abs(implied - porosity) > POROSITY_TOLERANCE:
@@ -202,7 +136,7 @@ def design_scaffold(
     else:
         assert porosity is not None
         c = cal.level_from_porosity(porosity, method)
-        _check_level(c, field_prefix, None, cal)
+        _check_level(c, field_prefix, None, lattice)
         if pore_um is not None:
             n = cal.n_from_pore(c, pore_um / 1000.0, method)
         else:
@@ -228,15 +162,11 @@ def design_scaffold(
     )
 
 
-def _check_level(
-    c: float, field_prefix: str, ratio: float | None = None, cal: Calibration | None = None
-) -> None:
-    valid = getattr(cal, "valid_level", None)
-    ok = valid(c) if valid is not None else -gy.C_MAX < c < gy.C_MAX
-    if not ok or math.isnan(c):
+def _check_level(c: float, field_prefix: str, ratio: float | None, lattice: Lattice) -> None:
+    if math.isnan(c) or not lattice.valid_level(c):
         what = f"pore/strut ratio {ratio:.3g}" if ratio is not None else "this porosity"
-        lo, hi = getattr(cal, "level_range", (-gy.C_MAX, gy.C_MAX))
-        p_lo, p_hi = cal.porosity_range() if hasattr(cal, "porosity_range") else POROSITY_RANGE
+        lo, hi = lattice.level_range
+        p_lo, p_hi = lattice.calibration.porosity_range()
         if math.isnan(c):
             msg = f"{what} is not achievable with this architecture"
         else:

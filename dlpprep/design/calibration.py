@@ -38,7 +38,7 @@ import numpy as np
 if TYPE_CHECKING:  # scipy costs ~0.6 s to import: loaded only when a table is built
     from scipy.interpolate import PchipInterpolator
 
-from dlpprep.design.tpms import GYROID, IWP, NEOVIUS, SCHWARZ_D, SCHWARZ_P, TrigPolynomial
+from dlpprep.design.tpms import TrigPolynomial
 
 FieldForm = Literal["network", "sheet"]
 
@@ -84,35 +84,8 @@ class FeatureLine:
 
 
 DIAG_111 = FeatureLine((0.0, 0.0, 0.0), (1, 1, 1), "[111] through the cell origin")
-LINES: dict[str, FeatureLine] = {
-    "gyroid": DIAG_111,  # g = 1.5·sin 2s (the paper's)
-    "schwarz-p": DIAG_111,  # g = 3·cos s: pore node at 0, strut node at (π, π, π)
-    # along [111] the D's bonds lie on the line; along [100] at y = z = π/4 g = √2·sin(s + π/4)
-    "schwarz-d": FeatureLine(
-        (0.0, math.pi / 4, math.pi / 4),
-        (1, 0, 0),
-        "[100] at y = z = a/8 (through the node centres)",
-    ),
-    # g ≡ 3 along [111] for I-WP; along the [100] edge g = −2cos²s + 4cos s + 1, 3 → −5
-    "iwp": FeatureLine((0.0, 0.0, 0.0), (1, 0, 0), "[100] along the cell edge"),
-    "neovius": DIAG_111,  # g = 9 cos s + 4 cos³ s
-}
-
-# percolation limits of the level (see module docstring)
-LEVEL_LIMITS: dict[str, tuple[float, float]] = {
-    "gyroid": (-1.41, 1.41),
-    "schwarz-p": (-0.999, 0.999),
-    "schwarz-d": (-0.997, 0.997),
-    "iwp": (-2.99, 2.99),
-    "neovius": (-0.745, 0.745),
-}
-POLYS: dict[str, TrigPolynomial] = {
-    "gyroid": GYROID,
-    "schwarz-p": SCHWARZ_P,
-    "schwarz-d": SCHWARZ_D,
-    "iwp": IWP,
-    "neovius": NEOVIUS,
-}
+# porosity a design may have (both phases connected, printable), any type
+POROSITY_RANGE = (0.02, 0.98)
 
 
 @lru_cache(maxsize=8)
@@ -300,20 +273,3 @@ class NumericCalibration:
     def valid_level(self, c: float) -> bool:
         lo, hi = self.level_range
         return lo < c < hi
-
-
-def _sheet_range(name: str) -> tuple[float, float]:
-    lo, hi = LEVEL_LIMITS[name]
-    return (0.02 * min(-lo, hi), min(-lo, hi))
-
-
-def numeric_calibrations() -> dict[str, NumericCalibration]:
-    """The registry entries for the new network types and every sheet type."""
-    out: dict[str, NumericCalibration] = {}
-    for name, poly in POLYS.items():
-        if name != "gyroid":
-            out[name] = NumericCalibration(name, poly, "network", LINES[name], LEVEL_LIMITS[name])
-        out[f"{name}-sheet"] = NumericCalibration(
-            f"{name}-sheet", poly, "sheet", LINES[name], _sheet_range(name)
-        )
-    return out

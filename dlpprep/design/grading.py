@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dlpprep.design.architecture import ARCHITECTURES, Design
+from dlpprep.design.architecture import Design
 from dlpprep.errors import DesignError
 
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -47,19 +47,22 @@ class Grade:
 
     def to_dict(self, design: Design) -> dict:
         """The levels and sizes at both ends of the grade (for the summary and dlpprep.json)."""
-        cal = ARCHITECTURES[design.type]
+        cal = design.lattice.calibration
         ends = []
         for t in (0.0, 1.0):
             c = float(self.level_at_fraction(t))
             pore, strut = cal.sizes(c, design.period_coefficient_per_mm, design.method)
-            ends.append(
-                {
-                    "level_constant": c,
-                    "porosity": float(cal.porosity(c, design.method)),
-                    "pore_um": pore * 1000.0,
-                    "strut_um": strut * 1000.0,
-                }
-            )
+            end = {
+                "level_constant": c,
+                "porosity": float(cal.porosity(c, design.method)),
+                "pore_um": pore * 1000.0,
+                "strut_um": strut * 1000.0,
+            }
+            if design.pore_sphere_um is not None:
+                from dlpprep.design.spheres import pore_sphere_ratio
+
+                end["pore_sphere_um"] = pore * 1000.0 * float(pore_sphere_ratio(design.type)(c))
+            ends.append(end)
         out = {"quantity": self.quantity, "values": list(self.values), "ends": ends}
         if self.axis is not None:
             out["along"] = "xyz"[self.axis]
@@ -70,9 +73,13 @@ class Grade:
 
 
 def level_table(design: Design, quantity: str, points: int = 1024) -> tuple[np.ndarray, np.ndarray]:
-    """(quantity ascending, level) over the architecture's usable level range at the design's N."""
-    cal = ARCHITECTURES[design.type]
-    lo, hi = getattr(cal, "level_range", (-1.5, 1.5))
+    """(quantity ascending, level) over the architecture's usable level range at the design's N.
+
+    A pore grade is read in the design's pore definition: inscribed-sphere diameters when the
+    design was solved that way (``design.pore_sphere_um`` set), [111] chords otherwise.
+    """
+    cal = design.lattice.calibration
+    lo, hi = design.lattice.level_range
     eps = 1e-6 * (hi - lo)
     levels = np.linspace(lo + eps, hi - eps, points)
     if quantity == "porosity":
@@ -80,6 +87,10 @@ def level_table(design: Design, quantity: str, points: int = 1024) -> tuple[np.n
     else:
         n = design.period_coefficient_per_mm
         q = np.array([cal.sizes(c, n, design.method)[0] * 1000.0 for c in levels])
+        if design.pore_sphere_um is not None:  # the grade's pore is an inscribed sphere
+            from dlpprep.design.spheres import pore_sphere_ratio
+
+            q = q * pore_sphere_ratio(design.type)(levels)
     order = np.argsort(q)
     q, levels = q[order], levels[order]
     if not np.all(np.diff(q) > 0):
@@ -101,9 +112,10 @@ def make_grade(
     """Resolve a grade for a solved design; raises DesignError when an end is unreachable."""
     q, c = level_table(design, quantity)
     lo_q, hi_q = q[0], q[-1]
-    cal = ARCHITECTURES[design.type]
-    if quantity == "porosity" and hasattr(cal, "porosity_range"):
-        p_lo, p_hi = cal.porosity_range()  # the printable range (both phases connected)
+    if quantity == "porosity":
+        p_lo, p_hi = (
+            design.lattice.calibration.porosity_range()
+        )  # the printable range (both phases connected)
         lo_q, hi_q = max(lo_q, p_lo), min(hi_q, p_hi)
     for v in values:
         if not lo_q <= v <= hi_q:
@@ -128,7 +140,7 @@ def solve_scaffold(sc, field_prefix: str = "scaffold") -> Design:
     """
     from dlpprep.design.architecture import design_scaffold
 
-    pore_def = getattr(sc, "pore_definition", "diagonal")
+    pore_def = sc.pore_definition
     if sc.grade is None:
         return design_scaffold(
             sc.type,
@@ -158,7 +170,9 @@ def solve_scaffold(sc, field_prefix: str = "scaffold") -> Design:
             field=f"{field_prefix}.grade",
             fix="remove pore_um",
         )
-    return design_scaffold(sc.type, mid, sc.strut_um, sc.porosity, sc.method, field_prefix)
+    return design_scaffold(
+        sc.type, mid, sc.strut_um, sc.porosity, sc.method, field_prefix, pore_definition=pore_def
+    )
 
 
 def summary_line(grade: Grade, design: Design) -> str:

@@ -41,8 +41,8 @@ from scipy.spatial import cKDTree
 from skimage.measure import marching_cubes
 
 from dlpprep.design import gyroid as gy
-from dlpprep.design.architecture import ARCHITECTURES
-from dlpprep.design.calibration import DIAG_111, LINES, FeatureLine, apply_field
+from dlpprep.design.calibration import FeatureLine, apply_field
+from dlpprep.design.lattices import LATTICES
 from dlpprep.design.tpms import TrigPolynomial, separable_layer
 
 N_CELL = 2.0 * math.pi  # 1 mm cell
@@ -317,9 +317,9 @@ def measure_level(
     progress: Progress = None,
 ) -> Row:
     """All measurements at one level constant (see module docstring)."""
-    cal = ARCHITECTURES[type]
-    poly, form = cal.poly, getattr(cal, "form", "network")
-    line = getattr(cal, "line", None) or LINES.get(type, DIAG_111)
+    lattice = LATTICES[type]
+    cal = lattice.calibration
+    poly, form, line = lattice.poly, lattice.form, lattice.line
     vol, area, solid_vox = mesh_measures(poly, form, level, grid, slab, progress)
     vals, step = feature_line_samples(poly, form, level, line, grid)
     pore, strut = line_chords(vals, step)
@@ -362,8 +362,7 @@ def default_levels(
     type: str, c_min: float | None = None, c_max: float | None = None, steps: int = 15
 ) -> np.ndarray:
     """The sweep: the paper's C ∈ [−1.4, 1.4] for the gyroid, else 95 % of the usable range."""
-    cal = ARCHITECTURES[type]
-    lo, hi = getattr(cal, "level_range", (-1.5, 1.5))
+    lo, hi = LATTICES[type].level_range
     if type == "gyroid":
         lo_d, hi_d = -1.4, 1.4
     else:

@@ -9,7 +9,7 @@ import click
 from rich.table import Table
 
 from dlpprep.console import counted_bar, err_console, out_console
-from dlpprep.design.architecture import ARCHITECTURES
+from dlpprep.design.lattices import LATTICES
 from dlpprep.errors import DlpprepError
 
 
@@ -19,7 +19,7 @@ from dlpprep.errors import DlpprepError
     "type_",
     default="gyroid",
     show_default=True,
-    type=click.Choice(sorted(ARCHITECTURES)),
+    type=click.Choice(sorted(LATTICES)),
     help="architecture",
 )
 @click.option(
@@ -58,9 +58,8 @@ def measure(type_, grid, c_min, c_max, steps, slab, no_spheres, plot_path, as_js
     """Measure porosity, [111] pore and strut, inscribed spheres and surface area over C."""
     from dlpprep.design.measure import default_levels, measure_level, residuals
 
-    cal = ARCHITECTURES[type_]
     levels = default_levels(type_, c_min, c_max, steps)
-    lo, hi = getattr(cal, "level_range", (-1.5, 1.5))
+    lo, hi = LATTICES[type_].level_range
     for c in (levels[0], levels[-1]):
         if not lo < c < hi:
             raise DlpprepError(
