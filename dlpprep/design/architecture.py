@@ -92,34 +92,8 @@ def design_scaffold(
             fix="use diagonal or inscribed_sphere",
         )
     lattice = get_lattice(type, f"{field_prefix}.type")
+    _check_inputs(lattice, method, pore_um, strut_um, porosity, field_prefix)
     cal = lattice.calibration
-    if method not in cal.methods:
-        raise DesignError(
-            f"method '{method}' is not available for {type}",
-            field=f"{field_prefix}.method",
-            fix="choose one of " + ", ".join(cal.methods),
-        )
-    given = {
-        k: v
-        for k, v in (("pore_um", pore_um), ("strut_um", strut_um), ("porosity", porosity))
-        if v is not None
-    }
-    if len(given) < 2:
-        raise DesignError(
-            "give any two of pore_um, strut_um and porosity"
-            + (f" (only {', '.join(given)} given)" if given else ""),
-            field=field_prefix,
-        )
-    for key in ("pore_um", "strut_um"):
-        if key in given and not given[key] > 0:
-            raise DesignError(f"must be positive, got {given[key]}", field=f"{field_prefix}.{key}")
-    if porosity is not None and not POROSITY_RANGE[0] <= porosity <= POROSITY_RANGE[1]:
-        raise DesignError(
-            f"porosity {porosity} is outside the achievable range",
-            field=f"{field_prefix}.porosity",
-            fix=f"use a fraction between {POROSITY_RANGE[0]} and {POROSITY_RANGE[1]}",
-        )
-
     if pore_um is not None and strut_um is not None:
         c = cal.level_from_sizes(pore_um / 1000.0, strut_um / 1000.0, method)
         _check_level(c, field_prefix, pore_um / strut_um, lattice)
@@ -145,7 +119,7 @@ def design_scaffold(
         if method == "exact":
             porosity = cal.porosity(c, method)
     pore_mm, strut_mm = cal.sizes(c, n, method)
-    if porosity is not None and not POROSITY_RANGE[0] <= porosity <= POROSITY_RANGE[1]:
+    if not POROSITY_RANGE[0] <= porosity <= POROSITY_RANGE[1]:
         raise DesignError(
             f"this design has porosity {porosity:.4f}, outside the printable range",
             field=field_prefix,
@@ -160,6 +134,43 @@ def design_scaffold(
         pore_um=pore_mm * 1000.0,
         strut_um=strut_mm * 1000.0,
     )
+
+
+def _check_inputs(
+    lattice: Lattice,
+    method: str,
+    pore_um: float | None,
+    strut_um: float | None,
+    porosity: float | None,
+    field_prefix: str,
+) -> None:
+    """Method available, at least two of the three sizes, each positive and in range."""
+    if method not in lattice.methods:
+        raise DesignError(
+            f"method '{method}' is not available for {lattice.name}",
+            field=f"{field_prefix}.method",
+            fix="choose one of " + ", ".join(lattice.methods),
+        )
+    given = {
+        k: v
+        for k, v in (("pore_um", pore_um), ("strut_um", strut_um), ("porosity", porosity))
+        if v is not None
+    }
+    if len(given) < 2:
+        raise DesignError(
+            "give any two of pore_um, strut_um and porosity"
+            + (f" (only {', '.join(given)} given)" if given else ""),
+            field=field_prefix,
+        )
+    for key in ("pore_um", "strut_um"):
+        if key in given and not given[key] > 0:
+            raise DesignError(f"must be positive, got {given[key]}", field=f"{field_prefix}.{key}")
+    if porosity is not None and not POROSITY_RANGE[0] <= porosity <= POROSITY_RANGE[1]:
+        raise DesignError(
+            f"porosity {porosity} is outside the achievable range",
+            field=f"{field_prefix}.porosity",
+            fix=f"use a fraction between {POROSITY_RANGE[0]} and {POROSITY_RANGE[1]}",
+        )
 
 
 def _check_level(c: float, field_prefix: str, ratio: float | None, lattice: Lattice) -> None:

@@ -35,13 +35,6 @@ def feature_sizes_exact(c: float, n: float) -> tuple[float, float]:
     return span * (0.5 - s / math.pi), span * (0.5 + s / math.pi)
 
 
-def level_from_sizes_exact(pore_mm: float, strut_mm: float) -> tuple[float, float]:
-    """(C, N) from pore and strut sizes along [111] (mm). Exact inverse of the above."""
-    total = pore_mm + strut_mm
-    c = 1.5 * math.sin(math.pi * (strut_mm - pore_mm) / (2.0 * total))
-    return c, SQRT3_PI / total
-
-
 def level_from_ratio_exact(xi: float) -> float:
     """C from the pore/strut ratio ξ = d_p/d_s (independent of N)."""
     return 1.5 * math.sin(math.pi * (1.0 - xi) / (2.0 * (1.0 + xi)))

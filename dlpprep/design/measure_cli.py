@@ -101,6 +101,13 @@ def measure(type_, grid, c_min, c_max, steps, slab, no_spheres, plot_path, as_js
             )
         )
         return
+    _print_table(rows, res, type_, grid)
+    if plot_path:
+        err_console.print(f"wrote {plot_path}")
+
+
+def _print_table(rows: list, res: dict, type_: str, grid: int) -> None:
+    """The sweep as a table, then the residuals, on stdout."""
     t = Table(title=f"{type_}, 1 mm cell (N = 2π), grid {grid}³")
     for col in (
         "C",
@@ -133,8 +140,6 @@ def measure(type_, grid, c_min, c_max, steps, slab, no_spheres, plot_path, as_js
     out_console.print(t)
     for k, v in res.items():
         out_console.print(f"max |{k}|: {v:.4g}" if "over" not in k else f"{k}: {v:.4f}")
-    if plot_path:
-        err_console.print(f"wrote {plot_path}")
 
 
 def _clean(d: dict) -> dict:
