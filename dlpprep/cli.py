@@ -26,6 +26,8 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "upload": ("dlpprep.printer.cli", "upload"),
     "print": ("dlpprep.printer.cli", "print_job"),
     "mock-printer": ("dlpprep.printer.cli", "mock_printer"),
+    "simulate": ("dlpprep.asprinted.cli", "simulate"),
+    "calibrate": ("dlpprep.asprinted.cli", "calibrate"),
 }
 
 

@@ -1,0 +1,62 @@
+"""Closed voids of a stream of slices: void that no longer reaches the outside, in one pass.
+
+Each slice's void is labelled (4-connected in the plane, scipy.ndimage) and joined to the
+slice below where void lies over void (6-connectivity in 3-D), in a union-find over the
+labels; a component is open when it touches the window's border (the window has a margin of
+void around the part) or the top slice (the vat). Below the first slice is the platform.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+
+class ClosedVoids:
+    """Streaming union-find of void components; :meth:`finish` gives the closed void count."""
+
+    def __init__(self) -> None:
+        self.parent: list[int] = [0]  # label 0: the outside
+        self.size: list[int] = [0]
+        self.prev: np.ndarray | None = None
+
+    def _find(self, i: int) -> int:
+        p = self.parent
+        while p[i] != i:
+            p[i] = p[p[i]]
+            i = p[i]
+        return i
+
+    def _union(self, a: int, b: int) -> None:
+        ra, rb = self._find(a), self._find(b)
+        if ra != rb:
+            lo, hi = min(ra, rb), max(ra, rb)  # the outside (0) stays a root
+            self.parent[hi] = lo
+            self.size[lo] += self.size[hi]
+
+    def push(self, void: np.ndarray) -> None:
+        """The next slice's void (bool, the window)."""
+        lab, n = ndimage.label(void)
+        base = len(self.parent)
+        glob = np.zeros(n + 1, dtype=np.int64)
+        glob[1:] = np.arange(base, base + n)
+        self.parent += list(range(base, base + n))
+        self.size += np.bincount(lab.ravel(), minlength=n + 1)[1:].tolist()
+        border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+        for b in border[border > 0].tolist():
+            self._union(0, int(glob[b]))
+        if self.prev is not None:
+            both = (lab > 0) & (self.prev > 0)
+            if both.any():
+                key = np.unique((glob[lab[both]] << 32) | self.prev[both])
+                for a, b in zip((key >> 32).tolist(), (key & 0xFFFFFFFF).tolist(), strict=True):
+                    self._union(a, b)
+        self.prev = glob[lab]  # 0 where there is no void
+
+    def finish(self) -> int:
+        """Closed void voxels (slices × pixels): components reaching neither border nor top."""
+        if self.prev is not None:
+            for b in np.unique(self.prev[self.prev > 0]).tolist():
+                self._union(0, int(b))
+        roots = {self._find(i) for i in range(1, len(self.parent))}
+        return int(sum(self.size[r] for r in roots if r != 0))
