@@ -289,6 +289,16 @@ def preview_png(height_map: np.ndarray, layers: int) -> bytes:
     return encode_rgb(rgb.astype(np.uint8))
 
 
+def compensated(job: ResolvedJob, layers: Iterator[RenderedLayer]) -> Iterator[RenderedLayer]:
+    """Rendered layers through the mask corrections of ``exposure.compensate`` (dose model,
+    docs/as-printed.md), a streaming transform with bounded look-ahead; unchanged when off."""
+    if not job.spec.exposure.compensate:
+        return layers
+    from dlpprep.asprinted.compensate import compensate_rendered
+
+    return compensate_rendered(job, layers)
+
+
 @dataclass
 class BuildResult:
     path: Path
@@ -326,7 +336,7 @@ def build(
     height_map: np.ndarray | None = None
     writer = WRITERS[job.format](job.output, meta)
     try:
-        for r in render_layers(setup, jobs, step):
+        for r in compensated(job, render_layers(setup, jobs, step)):
             writer.add_layer(r.index, r.png)
             records.append(
                 LayerRecord(

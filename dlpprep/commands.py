@@ -92,8 +92,14 @@ def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
     help="read the archive back for print-readiness checks (islands, empty layers, "
     "cure depth); default: on for jobs under about 150 full-HD layers",
 )
+@click.option(
+    "--compensate",
+    type=click.Choice(["print-through", "irradiance"]),
+    multiple=True,
+    help="correct the masks with the dose model (exposure.compensate; docs/as-printed.md)",
+)
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
-def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
+def build(job_file, output, fmt, jobs, antialias, strict, check, compensate, quiet) -> None:
     """Slice JOB_FILE into a print archive (ChiTuBox zip, SL1 or PNG folder)."""
     from dlpprep.build import build as run_build
     from dlpprep.build import resolve
@@ -102,6 +108,8 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
     spec, base = load_job(job_file)
     if antialias:
         spec.slicing.antialias = antialias
+    if compensate:
+        spec.exposure.compensate = list(compensate)
     job = resolve(spec, base, output, fmt)
     pl = job.setup.placement
     size = pl.hi - pl.lo
@@ -146,6 +154,11 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
             )
     if check or strict:
         _after_build_checks(job, result, strict)
+    if spec.exposure.compensate and (check or strict):  # predicted before/after (as printed)
+        from dlpprep.asprinted.summary import compensation_lines
+
+        for line in compensation_lines(job, result.path):
+            err_console.print(line)
 
 
 # read-back checks cost ~15 ms per full-HD layer (decode + labelling), several times the

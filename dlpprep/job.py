@@ -139,9 +139,22 @@ class BurnIn(_Strict):
     s: float = Field(gt=0)
 
 
+Compensation = Literal["print-through", "irradiance"]
+
+
 class ExposureSpec(_Strict):
     layer_s: float | None = Field(default=None, gt=0)
     burn_in: BurnIn | None = None
+    compensate: list[Compensation] | None = Field(
+        default=None,
+        description="mask corrections from the dose model (docs/as-printed.md): print-through, "
+        "irradiance",
+    )
+
+    @field_validator("compensate", mode="before")
+    @classmethod
+    def _one_or_list(cls, v: Any) -> Any:
+        return [v] if isinstance(v, str) else v
 
 
 class OutputSpec(_Strict):

@@ -61,6 +61,14 @@ class Build(_Sourced):
 class Light(_Sourced):
     wavelength_nm: float = Field(gt=0)
     irradiance_mw_dm2: float = Field(gt=0, description="irradiance on the build plane, mW/dm²")
+    irradiance_map: str | None = Field(
+        default=None,
+        description="CSV grid of measured irradiance ÷ irradiance_mw_dm2 over the frame "
+        "(docs/as-printed.md); relative paths from the profile's folder",
+    )
+    blur_sigma_um: float | None = Field(
+        default=None, ge=0, description="projector blur, Gaussian σ on the build plane, µm"
+    )
 
 
 class Exposure(_Sourced):
@@ -260,13 +268,24 @@ def _load(kind: Kind, ref: str | Path, overrides: dict[str, Any] | None, base_di
         path = known[ref_s]
     data = _read_yaml(path)
     data.setdefault("id", path.stem)
+    _resolve_irradiance_map(data, path.parent)
     if overrides:
+        overrides = copy.deepcopy(overrides)
+        _resolve_irradiance_map(overrides, base_dir or Path.cwd())  # the job's folder
         data = deep_merge(data, overrides)
     try:
         return model.model_validate(data)
     except ValidationError as e:
         prefix = f"{label}_overrides" if overrides else f"{label} profile {path.name}"
         raise ProfileError(format_validation_error(e, prefix, model)) from None
+
+
+def _resolve_irradiance_map(data: dict[str, Any], folder: Path) -> None:
+    """A relative ``light.irradiance_map`` is read from the profile's own folder."""
+    light = data.get("light")
+    m = light.get("irradiance_map") if isinstance(light, dict) else None
+    if isinstance(m, str) and m and not Path(m).expanduser().is_absolute():
+        light["irradiance_map"] = str((folder / Path(m)).resolve())
 
 
 def load_printer(

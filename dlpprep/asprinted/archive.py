@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from dlpprep.asprinted.dose import DoseModel, irradiance_grid
-from dlpprep.asprinted.simulate import PredictedLayer, predict
+from dlpprep.asprinted.simulate import THRESHOLD, PredictedLayer, predict
 from dlpprep.asprinted.voids import ClosedVoids
 from dlpprep.errors import DlpprepError
 from dlpprep.inspect import Analysis, inspect_archive
@@ -43,10 +43,11 @@ class Simulation:
     sections: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     features: Any = None
     output_dir: Path | None = None
+    source: Archive | None = None  # the masks simulated (default: the design's archive)
 
     @property
     def archive(self) -> Archive:
-        return self.design.archive
+        return self.source if self.source is not None else self.design.archive
 
     def to_dict(self) -> dict[str, Any]:
         a, d, m = self.archive, self.design, self.model
@@ -136,16 +137,19 @@ def simulate_archive(
     features: bool = True,
     output_dir: Path | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    design: Analysis | None = None,
 ) -> Simulation:
-    """Predict the cured solid of an archive and compare it with the design it holds."""
-    design = inspect_archive(archive, features=features, progress=progress)
+    """Predict the cured solid of an archive and compare it with the design it holds (or with
+    ``design``, inspect's analysis of another archive of the same frame: the uncorrected one)."""
+    if design is None:
+        design = inspect_archive(archive, features=features, progress=progress)
     if design.bbox is None:
         raise DlpprepError(f"{archive.path} has no solid layer to simulate")
     w, h = archive.resolution_px
     g = model.blur_margin_px + 1  # a rim of void around the part: the outside
     r0, r1, c0, c1 = design.bbox
     window = (max(0, r0 - g), min(h, r1 + g), max(0, c0 - g), min(w, c1 + g))
-    sim = Simulation(model, design, window)
+    sim = Simulation(model, design, window, source=archive)
     staging = _staging_dir(output_dir) if output_dir is not None else None
     try:
         _stream(sim, staging, progress)
@@ -202,16 +206,20 @@ def _stream(sim: Simulation, staging: Path | None, progress) -> None:
     xz_d, xz_p, yz_d, yz_p = [], [], [], []
     w, h = a.resolution_px
     frame = np.zeros((h, w), dtype=np.uint8) if staging is not None else None
+    designs = None  # the design's masks when they are not the ones simulated
+    if sim.source is not None and sim.source is not sim.design.archive:
+        designs = (m[r0:r1, c0:c1] >= THRESHOLD for m in sim.design.archive.iter_layers())
     for p in _layers(sim):
         cured = p.cured
+        design = p.design if designs is None else next(designs)
         sim.cured_px.append(float(np.count_nonzero(cured)) / n)
-        sim.added_px.append(float(np.count_nonzero(cured & ~p.design)) / n)
-        sim.removed_px.append(float(np.count_nonzero(~cured & p.design)) / n)
+        sim.added_px.append(float(np.count_nonzero(cured & ~design)) / n)
+        sim.removed_px.append(float(np.count_nonzero(~cured & design)) / n)
         for s in range(n):
             voids.push(~cured[s])
-            xz_d.append(p.design[mid_r])
+            xz_d.append(design[mid_r])
             xz_p.append(cured[s, mid_r])
-            yz_d.append(p.design[:, mid_c])
+            yz_d.append(design[:, mid_c])
             yz_p.append(cured[s, :, mid_c])
             if frame is not None:
                 frame[r0:r1, c0:c1] = np.where(cured[s], 255, 0)

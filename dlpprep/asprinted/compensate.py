@@ -98,3 +98,95 @@ def _emit(buf, count, k, state, exposures_s, model, tables) -> Iterator[np.ndarr
                 dark[sel] = offset[sel] < m
             img[dark] = 0
         yield img
+
+
+def flatten_irradiance(mask: np.ndarray, relative: np.ndarray) -> np.ndarray:
+    """Grey levels that even out a measured irradiance map: mask · min(I)/I(x, y), uint8."""
+    scale = relative.min() / relative
+    return np.rint(mask.astype(np.float32) * scale).astype(np.uint8)
+
+
+def job_model(job) -> DoseModel:
+    """The dose model of a resolved build job (its resin, printer and layer)."""
+    from dlpprep.asprinted.dose import irradiance_grid
+    from dlpprep.errors import JobError
+
+    if job.resin is None:
+        raise JobError(
+            "compensation needs the resin's working curve",
+            field="resin",
+            fix="name a resin profile in the job",
+        )
+    light, pr = job.printer.light, job.printer
+    px, py = pr.projector.pixel_pitch_um
+    sigma = light.blur_sigma_um or 0.0
+    rx, ry = pr.resolution
+    grid = irradiance_grid(light.irradiance_map, (ry, rx)) if light.irradiance_map else None
+    return DoseModel(
+        dp_um=job.resin.penetration_depth_um,
+        ec_mj_cm2=job.resin.critical_energy_mj_cm2,
+        layer_um=job.spec.layer_um,
+        irradiance_mw_dm2=light.irradiance_mw_dm2,
+        blur_sigma_px=(sigma / py, sigma / px),
+        irradiance_map=grid,
+    )
+
+
+def compensated_masks(job, masks: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
+    """The job's masks through the corrections ``exposure.compensate`` names, in order.
+
+    With ``irradiance`` the masks are dimmed to the weakest point of the measured map first, so
+    print-through is then corrected at that (uniform) irradiance.
+    """
+    from dlpprep.errors import JobError
+
+    kinds = job.spec.exposure.compensate or []
+    model = job_model(job)
+    exposures = [job.plan.time_s(k) for k in range(job.layer_count)]
+    if "irradiance" in kinds:
+        grid = model.irradiance_map
+        if grid is None:
+            raise JobError(
+                "irradiance compensation needs a measured map",
+                field="printer_overrides.light.irradiance_map",
+                fix="give a CSV grid (docs/as-printed.md) or drop 'irradiance'",
+            )
+        masks = (flatten_irradiance(m, grid) for m in masks)
+        uniform = model.irradiance_mw_dm2 * float(grid.min())
+        model = DoseModel(
+            model.dp_um,
+            model.ec_mj_cm2,
+            model.layer_um,
+            uniform,
+            model.z_samples,
+            model.blur_sigma_px,
+        )
+    if "print-through" in kinds:
+        masks = compensate_print_through(masks, exposures, model)
+    yield from masks
+
+
+def compensate_rendered(job, rendered: Iterable) -> Iterator:
+    """Build's rendered layers (PNG bytes) decoded, corrected and encoded again, in order."""
+    import hashlib
+    from collections import deque
+    from dataclasses import replace
+
+    from dlpprep.export.png import encode_gray
+    from dlpprep.inspect.readers import decode_layer
+
+    pending: deque = deque()
+
+    def masks() -> Iterator[np.ndarray]:
+        for r in rendered:
+            pending.append(r)
+            yield decode_layer(r.png)
+
+    binary = job.setup.antialias == "none" and "irradiance" not in (
+        job.spec.exposure.compensate or []
+    )
+    for img in compensated_masks(job, masks()):
+        r = pending.popleft()
+        png = encode_gray(np.ascontiguousarray(img))
+        solid = float(np.count_nonzero(img)) if binary else float(img.sum(dtype=np.uint64)) / 255.0
+        yield replace(r, png=png, solid_px=solid, sha256=hashlib.sha256(png).hexdigest())
