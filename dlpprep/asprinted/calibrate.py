@@ -86,6 +86,18 @@ def _digits(text: str, height_px: int) -> np.ndarray:
     return np.kron(a, np.ones((f, f), dtype=bool))
 
 
+def _one_piece(img: np.ndarray) -> np.ndarray:
+    """Only the largest solid piece: a digit's counter (the inside of 0, 4, 6, 8, 9) would
+    otherwise cure as a loose bit."""
+    from scipy import ndimage
+
+    lab, n = ndimage.label(img > 0)
+    if n <= 1:
+        return img
+    keep = np.argmax(np.bincount(lab.ravel())[1:]) + 1
+    return np.where(lab == keep, img, 0).astype(np.uint8)
+
+
 def pane_layout(printer: PrinterProfile, panes: int, pane_mm: float) -> list[tuple]:
     """Pane boxes (row0, row1, col0, col1) and their tab boxes in a grid of 4 columns."""
     (rx, ry), (px, py) = printer.resolution, printer.pixel_pitch_mm
@@ -160,6 +172,7 @@ def windowpane_job(
             lr = tab[0] + (tab[1] - tab[0] - label.shape[0]) // 2
             lc = tab[2] + (tab[3] - tab[2] - label.shape[1]) // 2
             img[lr : lr + label.shape[0], lc : lc + label.shape[1]][label] = 0
+            img = _one_piece(img)
             png = encode_gray(img)
             writer.add_layer(k, png)
             import hashlib
