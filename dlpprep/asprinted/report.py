@@ -82,7 +82,10 @@ def write_report(sim: Simulation, path: Path) -> None:
         f"<h1>As printed: {html.escape(str(sim.archive.path.name))}</h1>"
         f"<p>Model: {html.escape(json.dumps(d['model']))}</p>"
         f"<table>{rows}</table><h2>Cross-sections through the middle of the part</h2>"
-        f"{img(sections_png(sim))}<h2>Per layer</h2>{img(layers_png(sim))}"
+        "<p>x–z section (left) and y–z section (right) through the middle of the part; grey: "
+        "designed and cured, red: cured but not designed, blue: designed but not cured.</p>"
+        f"{img(sections_png(sim))}<h2>Per layer</h2><p>Volume added and removed per layer.</p>"
+        f"{img(layers_png(sim))}"
     )
     from dlpprep.export.common import AtomicFile
 
