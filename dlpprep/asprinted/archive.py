@@ -39,7 +39,7 @@ class Simulation:
     added_px: list[float] = field(default_factory=list)  # per layer, in layer-voxels
     removed_px: list[float] = field(default_factory=list)
     cured_px: list[float] = field(default_factory=list)
-    closed_void_px: float = 0.0  # in layer-voxels
+    closed_void_px: float = 0.0  # layer voxels (void where under half the samples cured)
     sections: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     features: Any = None
     output_dir: Path | None = None
@@ -215,18 +215,19 @@ def _stream(sim: Simulation, staging: Path | None, progress) -> None:
         sim.cured_px.append(float(np.count_nonzero(cured)) / n)
         sim.added_px.append(float(np.count_nonzero(cured & ~design)) / n)
         sim.removed_px.append(float(np.count_nonzero(~cured & design)) / n)
+        voids.push(2 * cured.sum(axis=0, dtype=np.uint8) < n)  # the layer's voxel: void
         for s in range(n):
-            voids.push(~cured[s])
-            xz_d.append(design[mid_r])
-            xz_p.append(cured[s, mid_r])
-            yz_d.append(design[:, mid_c])
-            yz_p.append(cured[s, :, mid_c])
+            # copies: a view would keep the whole layer alive
+            xz_d.append(design[mid_r].copy())
+            xz_p.append(cured[s, mid_r].copy())
+            yz_d.append(design[:, mid_c].copy())
+            yz_p.append(cured[s, :, mid_c].copy())
             if frame is not None:
                 frame[r0:r1, c0:c1] = np.where(cured[s], 255, 0)
                 (staging / f"z{p.index * n + s:05d}.png").write_bytes(encode_gray(frame))
         if progress:
             progress("simulate", p.index + 1, a.layer_count)
-    sim.closed_void_px = voids.finish() / n
+    sim.closed_void_px = float(voids.finish())
     # rows: z upwards from the platform (flipped for display by the report)
     sim.sections = {"xz": (np.array(xz_d), np.array(xz_p)), "yz": (np.array(yz_d), np.array(yz_p))}
 

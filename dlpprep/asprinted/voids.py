@@ -1,4 +1,4 @@
-"""Closed voids of a stream of slices: void that no longer reaches the outside, in one pass.
+"""Closed voids of a stream of slices (one per layer): void no longer reaching the outside.
 
 Each slice's void is labelled (4-connected in the plane, scipy.ndimage) and joined to the
 slice below where void lies over void (6-connectivity in 3-D), in a union-find over the
@@ -48,7 +48,9 @@ class ClosedVoids:
         if self.prev is not None:
             both = (lab > 0) & (self.prev > 0)
             if both.any():
-                key = np.unique((glob[lab[both]] << 32) | self.prev[both])
+                key = (glob[lab[both]] << 32) | self.prev[both]
+                # each distinct pair starts at least one run of equal keys: unique of run starts
+                key = np.unique(key[np.r_[True, key[1:] != key[:-1]]])
                 for a, b in zip((key >> 32).tolist(), (key & 0xFFFFFFFF).tolist(), strict=True):
                     self._union(a, b)
         self.prev = glob[lab]  # 0 where there is no void
