@@ -185,3 +185,25 @@ def test_lookahead_truncation_bound():
     neglected = sum(e * a**i for i in range(k, 2000))
     assert neglected < model.tolerance * model.ec_mj_cm2
     assert sum(e * a**i for i in range(k - 1, 2000)) >= model.tolerance * model.ec_mj_cm2
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_closed_voids_match_a_3d_labelling(seed):
+    """The streaming union-find against scipy's 3-D labelling of the whole stack (6-connected):
+    closed = void components touching neither the side border nor the top slice."""
+    from scipy import ndimage
+
+    from dlpprep.asprinted.voids import ClosedVoids
+
+    rng = np.random.default_rng(seed)
+    vol = rng.random((30, 20, 20)) < 0.35 + 0.05 * (seed % 3)  # void where True
+    cv = ClosedVoids()
+    for s in vol:
+        cv.push(s)
+    lab, n = ndimage.label(vol)  # default structure: 6-connectivity in 3-D
+    open_ids = set(np.unique(lab[-1])) | set(np.unique(lab[:, 0])) | set(np.unique(lab[:, -1]))
+    open_ids |= set(np.unique(lab[:, :, 0])) | set(np.unique(lab[:, :, -1]))
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    closed = sum(int(sizes[i]) for i in range(1, n + 1) if i not in open_ids)
+    assert cv.finish() == closed
+    assert closed > 0 or seed % 3 == 2  # the sparser stacks do hold closed voids
