@@ -207,3 +207,16 @@ def test_closed_voids_match_a_3d_labelling(seed):
     closed = sum(int(sizes[i]) for i in range(1, n + 1) if i not in open_ids)
     assert cv.finish() == closed
     assert closed > 0 or seed % 3 == 2  # the sparser stacks do hold closed voids
+
+
+def test_closed_voids_of_a_hollow_box():
+    """A solid shell in open void: the cavity (4·4·4 voxels) is closed, the rest is open."""
+    from dlpprep.asprinted.voids import ClosedVoids
+
+    vol = np.ones((20, 16, 16), bool)
+    vol[5:11, 5:11, 5:11] = False  # the shell …
+    vol[6:10, 6:10, 6:10] = True  # … around a cavity
+    cv = ClosedVoids()
+    for s in vol:
+        cv.push(s)
+    assert cv.finish() == 64

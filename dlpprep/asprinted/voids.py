@@ -18,7 +18,9 @@ class ClosedVoids:
     def __init__(self) -> None:
         self.parent: list[int] = [0]  # label 0: the outside
         self.size: list[int] = [0]
-        self.prev: np.ndarray | None = None
+        self.prev: np.ndarray | None = None  # the last slice's labels (local, int32)
+        self.prev_base = 0  # global id of its label 1
+        self.prev_n = 0  # its label count
 
     def _find(self, i: int) -> int:
         p = self.parent
@@ -35,30 +37,35 @@ class ClosedVoids:
             self.size[lo] += self.size[hi]
 
     def push(self, void: np.ndarray) -> None:
-        """The next slice's void (bool, the window)."""
+        """The next slice's void (bool, the window); its label i is global id base + i − 1."""
         lab, n = ndimage.label(void)
         base = len(self.parent)
-        glob = np.zeros(n + 1, dtype=np.int64)
-        glob[1:] = np.arange(base, base + n)
         self.parent += list(range(base, base + n))
-        self.size += np.bincount(lab.ravel(), minlength=n + 1)[1:].tolist()
+        if n == 1:  # a porous scaffold's void is one piece per slice: no histogram needed
+            self.size.append(int(np.count_nonzero(lab)))
+        else:
+            self.size += np.bincount(lab.ravel(), minlength=n + 1)[1:].tolist()
         border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
         for b in border[border > 0].tolist():
-            self._union(0, int(glob[b]))
+            self._union(0, base + b - 1)
         if self.prev is not None:
             both = (lab > 0) & (self.prev > 0)
-            if both.any():
-                key = (glob[lab[both]] << 32) | self.prev[both]
+            if n == 1 and self.prev_n == 1 and both.any():
+                self._union(base, self.prev_base)  # one piece over one piece
+            elif both.any():
+                key = lab[both].astype(np.int64) << 32 | self.prev[both]
                 # each distinct pair starts at least one run of equal keys: unique of run starts
                 key = np.unique(key[np.r_[True, key[1:] != key[:-1]]])
-                for a, b in zip((key >> 32).tolist(), (key & 0xFFFFFFFF).tolist(), strict=True):
+                cur = ((key >> 32) + (base - 1)).tolist()
+                below = ((key & 0xFFFFFFFF) + (self.prev_base - 1)).tolist()
+                for a, b in zip(cur, below, strict=True):
                     self._union(a, b)
-        self.prev = glob[lab]  # 0 where there is no void
+        self.prev, self.prev_base, self.prev_n = lab, base, n
 
     def finish(self) -> int:
         """Closed void voxels (slices × pixels): components reaching neither border nor top."""
-        if self.prev is not None:
+        if self.prev is not None:  # the top slice: open to the vat
             for b in np.unique(self.prev[self.prev > 0]).tolist():
-                self._union(0, int(b))
+                self._union(0, self.prev_base + b - 1)
         roots = {self._find(i) for i in range(1, len(self.parent))}
         return int(sum(self.size[r] for r in roots if r != 0))
