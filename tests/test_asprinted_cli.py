@@ -46,13 +46,20 @@ def built(tmp_path_factory):
         path.write_text(yaml.safe_dump(job))
         p = run_cli("build", path, "-o", d / f"{name}.zip", "-q", "--check", check=True)
         out[name] = (d / f"{name}.zip", p)
+    # one simulate run of each: the plain one also writes its PNG stack and report
+    p = run_cli(
+        "simulate", out["plain"][0], "--json", "-q", "-o", d / "pred", "--report", d / "r.html"
+    )
+    assert p.returncode == 0, p.stderr
+    out["plain_sim"] = json.loads(p.stdout)
+    p = run_cli("simulate", out["comp"][0], "--json", "-q", check=True)
+    out["comp_sim"] = json.loads(p.stdout)
     return d, out
 
 
 def test_simulate_json_matches_closed_forms_and_design(built):
     d, out = built
-    p = run_cli("simulate", out["plain"][0], "--json", "-q", check=True)
-    doc = json.loads(p.stdout)
+    doc = out["plain_sim"]
     e = 0.01 * 350 * 30  # mJ/cm²
     a = math.exp(-50 / 60)
     assert doc["cure_depth_um"] == pytest.approx(60 * math.log(e / 20), abs=1e-3)
@@ -67,12 +74,10 @@ def test_simulate_json_matches_closed_forms_and_design(built):
     assert de["design"]["pore_um"] == pytest.approx(1400)
 
 
-def test_simulate_writes_png_stack_once_and_refuses_folders_it_did_not_make(built, tmp_path):
+def test_simulate_writes_png_stack_once_and_refuses_folders_it_did_not_make(built):
     d, out = built
-    target = tmp_path / "pred"
-    p = run_cli("simulate", out["plain"][0], "-o", target, "--json", "-q", "--no-features")
-    assert p.returncode == 0, p.stderr
-    doc = json.loads(p.stdout)
+    target = d / "pred"
+    doc = out["plain_sim"]
     meta = json.loads((target / "predicted.json").read_text())
     pngs = sorted(target.glob("z*.png"))
     layers = 40
@@ -85,7 +90,7 @@ def test_simulate_writes_png_stack_once_and_refuses_folders_it_did_not_make(buil
         cured += int(np.count_nonzero(im))
     vox = 0.05 * 0.05 * 0.05 / 4
     assert cured * vox == pytest.approx(doc["as_printed"]["solid_volume_mm3"], rel=1e-4)
-    assert not list(tmp_path.glob(".pred*")), "no staging folder left behind"
+    assert not list(d.glob(".pred*")), "no staging folder left behind"
     before = sorted(f.name for f in target.iterdir())
     p = run_cli("simulate", out["plain"][0], "-o", target, "-q", "--no-features")
     assert p.returncode == 2 and "-o" in p.stderr and "Traceback" not in p.stderr
@@ -94,11 +99,9 @@ def test_simulate_writes_png_stack_once_and_refuses_folders_it_did_not_make(buil
     assert p.returncode == 2 and "input" in p.stderr
 
 
-def test_simulate_report(built, tmp_path):
+def test_simulate_report(built):
     d, out = built
-    rep = tmp_path / "r.html"
-    run_cli("simulate", out["plain"][0], "--report", rep, "-q", "--no-features", check=True)
-    page = rep.read_text()
+    page = (d / "r.html").read_text()
     assert "x–z section" in page and "y–z section" in page
     assert page.count("data:image/png;base64") == 2
 
@@ -107,8 +110,7 @@ def test_compensated_build_prints_before_after_and_predicts_the_design(built):
     d, out = built
     log = out["comp"][1].stderr
     assert "compensation (print-through)" in log and "compensated" in log
-    plain = json.loads(run_cli("simulate", out["plain"][0], "--json", "-q", check=True).stdout)
-    comp = json.loads(run_cli("simulate", out["comp"][0], "--json", "-q", check=True).stdout)
+    plain, comp = out["plain_sim"], out["comp_sim"]
     # the compensated masks differ, and their prediction is nearer the design (the plain
     # archive's masks) in porosity and in solid added
     designed = plain["designed"]["porosity"]
