@@ -50,10 +50,10 @@ def compensate_print_through(
     tables = lru_cache(maxsize=64)(
         lambda doses: np.array((0, *dark_layers(doses, a, model.ec_mj_cm2)))
     )
-    buf: list[np.ndarray] = []
+    buf: list[tuple[np.ndarray, np.ndarray]] = []  # (mask, its solid)
     state = {"start": None, "below": None, "next": 0}
     for img in masks:
-        buf.append(img)
+        buf.append((img, img >= THRESHOLD))
         if len(buf) == 2 * k:
             yield from _emit(buf, k, k, state, exposures_s, model, tables)
             del buf[:k]
@@ -64,11 +64,15 @@ def _emit(buf, count, k, state, exposures_s, model, tables) -> Iterator[np.ndarr
     """Corrected masks of the buffer's first ``count`` layers (the rest is their look-ahead)."""
     if not buf:
         return
-    solid = [img >= THRESHOLD for img in buf]
-    up = np.zeros(solid[0].shape, dtype=np.int32)  # solid layers from i upwards, capped at k
+    solid = [sl for _, sl in buf]
+    dtype = np.uint8 if k < 255 else np.uint16
+    up = np.zeros(solid[0].shape, dtype=dtype)  # solid layers from i upwards, capped at k
     ups: list[np.ndarray] = [None] * count  # type: ignore[list-item]
     for i in range(len(buf) - 1, -1, -1):
-        up = np.where(solid[i], np.minimum(up + 1, k), 0)
+        nxt = np.add(up, 1, dtype=dtype)
+        np.minimum(nxt, k, out=nxt)
+        nxt *= solid[i]
+        up = nxt
         if i < count:
             ups[i] = up
     for i in range(count):
@@ -78,26 +82,30 @@ def _emit(buf, count, k, state, exposures_s, model, tables) -> Iterator[np.ndarr
             state["start"] = np.zeros(s.shape, dtype=np.int32)
             state["below"] = np.zeros(s.shape, dtype=bool)
         start = state["start"]
-        start[s & ~state["below"]] = j
+        np.copyto(start, j, where=s & ~state["below"])  # a solid run begins here
         state["below"], state["next"] = s, j + 1
-        offset = j - start
-        roof = s & (start > 0) & (offset < k)
-        img = buf[i]
-        if roof.any():
-            img = img.copy()
-            n = np.minimum(offset + ups[i], k)
-            groups: dict[tuple[float, ...], list[int]] = {}
-            for j0 in np.unique(start[roof]).tolist():
-                stop = min(j0 + k, len(exposures_s))
-                doses = tuple(round(model.dose_mj_cm2(exposures_s[q]), 9) for q in range(j0, stop))
-                groups.setdefault(doses, []).append(j0)
-            dark = np.zeros_like(roof)
-            for doses, starts in groups.items():
-                sel = roof if len(groups) == 1 else roof & np.isin(start, starts)
-                m = tables(doses)[np.minimum(n[sel], len(doses))]
-                dark[sel] = offset[sel] < m
-            img[dark] = 0
+        # roof pixels: in a run that began over void (start > 0) less than k layers ago
+        idx = np.flatnonzero(s & (start > max(0, j - k)))
+        img = buf[i][0]
+        if idx.size:
+            st = start.ravel()[idx]
+            off = j - st
+            n = np.minimum(off + ups[i].ravel()[idx], k)
+            lo = int(st.min())
+            table = np.stack([_row(j0, k, exposures_s, model, tables) for j0 in range(lo, j + 1)])
+            dark = idx[off < table[st - lo, n]]
+            if dark.size:
+                img = img.copy()
+                img.ravel()[dark] = 0
         yield img
+
+
+def _row(j0: int, k: int, exposures_s, model, tables) -> np.ndarray:
+    """m(n) for n = 0 … k of a roof starting at layer j0 (padded with its last value)."""
+    stop = min(j0 + k, len(exposures_s))
+    doses = tuple(round(model.dose_mj_cm2(exposures_s[q]), 9) for q in range(j0, stop))
+    row = tables(doses)
+    return np.pad(row, (0, k + 1 - len(row)), mode="edge")
 
 
 def flatten_irradiance(mask: np.ndarray, relative: np.ndarray) -> np.ndarray:
