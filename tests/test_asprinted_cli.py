@@ -170,3 +170,27 @@ def test_irradiance_map_interpolates_and_flattening_evens_the_dose(tmp_path):
 
     with pytest.raises(ProfileError, match="irradiance_map"):
         irradiance_grid(bad, (4, 4))
+
+
+def test_irradiance_compensation_through_build(tmp_path, write_job):
+    """A measured map beside the job (relative path from printer_overrides): the written masks
+    are dimmed to the weakest cell, mask · min(I)/I, so every lit pixel gets the same dose."""
+    from dlpprep.inspect.readers import open_archive
+
+    (tmp_path / "map.csv").write_text("1.0,0.8\n0.9,0.7\n")
+    job = _job("irr")
+    job["printer_overrides"] = {
+        **small_printer(120, 120),
+        "light": {"irradiance_map": "map.csv"},
+    }
+    job["object"] = {"box": {"size_mm": [5.8, 5.8, 0.2]}}
+    job.pop("scaffold")
+    job["exposure"] = {"layer_s": 30, "compensate": ["irradiance"]}
+    run_cli("build", write_job(job, "irr"), "-o", tmp_path / "irr.zip", "-q", check=True)
+    img = open_archive(tmp_path / "irr.zip").read_layer(3).astype(float)
+    grid = irradiance_grid(tmp_path / "map.csv", (120, 120))
+    lit = img > 0
+    assert lit.sum() > 100 * 100
+    # dose ∝ grey · I: equal to 255 · min(I) within half a grey level
+    assert np.allclose((img * grid)[lit], 255 * 0.7, atol=0.5 * 1.0 + 1e-6)
+    assert img[30, 30] == pytest.approx(round(255 * 0.7 / 1.0), abs=1)  # the brightest cell
