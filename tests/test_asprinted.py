@@ -220,3 +220,36 @@ def test_closed_voids_of_a_hollow_box():
     for s in vol:
         cv.push(s)
     assert cv.finish() == 64
+
+
+@settings(max_examples=40, deadline=None)
+@given(runs=st.lists(st.tuples(st.integers(3, 9), st.integers(3, 12)), min_size=2, max_size=6))
+def test_compensated_columns_put_every_roof_at_its_designed_height(runs):
+    """Random pixel columns of (void, solid) runs on a solid floor, streamed through the
+    look-ahead buffer: compensation only darkens, and under every roof at least 3 layers thick
+    the predicted void ends at its designed height within half a layer (+ one z-sample)."""
+    model = _model()
+    n, h = model.z_samples, model.layer_um
+    column = [True] * 3
+    roofs = []  # (designed void top layer, roof length)
+    for void, solid in runs:
+        column += [False] * void
+        roofs.append((len(column), solid))
+        column += [True] * solid
+    masks = [np.full((1, 1), 255 if c else 0, np.uint8) for c in column]
+    fixed = list(compensate_print_through(masks, [30.0] * len(masks), model))
+    assert all(f[0, 0] <= m[0, 0] for f, m in zip(fixed, masks, strict=True))
+    layers = list(predict(fixed, [30.0] * len(fixed), model, (0, 1, 0, 1)))
+    cured = np.concatenate([p.cured[:, 0, 0] for p in layers])
+    for top, _ in roofs:
+        below = top * n - 1  # the highest sample of the designed void
+        j = below
+        if cured[j]:  # cured down past the designed top: find the open samples' top
+            while j >= 0 and cured[j]:
+                j -= 1
+            predicted = (j + 1) * h / n
+        else:
+            while j + 1 < len(cured) and not cured[j + 1]:
+                j += 1
+            predicted = (j + 1) * h / n
+        assert abs(predicted - top * h) <= h / 2 + h / n + 1e-9
