@@ -12,6 +12,7 @@ squares on ln E (panes thinner than ``min_thickness_um`` did not cure and are le
 from __future__ import annotations
 
 import csv
+import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -175,8 +176,6 @@ def windowpane_job(
             img = _one_piece(img)
             png = encode_gray(img)
             writer.add_layer(k, png)
-            import hashlib
-
             solid = float(np.count_nonzero(img))
             records.append(
                 LayerRecord(k, (k + 1) * layer_mm, t, solid, hashlib.sha256(png).hexdigest())
