@@ -123,16 +123,19 @@ def test_compensated_build_prints_before_after_and_predicts_the_design(built):
     assert abs(f_c["pore_um"] - f_d["pore_um"]) <= 50.0
 
 
-def test_compensation_errors_name_the_key(write_job):
-    p = run_cli("build", write_job({**_job("x"), "resin": None}), "--compensate", "print-through")
+def test_compensation_errors_name_the_key(write_job, tmp_path):
+    out = tmp_path / "x.zip"
+    job = write_job({**_job("x"), "resin": None})
+    p = run_cli("build", job, "-o", out, "--compensate", "print-through")
     assert p.returncode == 2 and "resin" in p.stderr and "Traceback" not in p.stderr
     job = _job("y")
     job["exposure"] = {"compensate": "irradiance"}
-    p = run_cli("build", write_job(job, "y"))
+    p = run_cli("build", write_job(job, "y"), "-o", out)
     assert p.returncode == 2 and "irradiance_map" in p.stderr
     job["exposure"] = {"compensate": ["print-trough"]}
-    p = run_cli("build", write_job(job, "z"))
+    p = run_cli("build", write_job(job, "z"), "-o", out)
     assert p.returncode == 2 and "exposure.compensate" in p.stderr
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["job.yaml", "y.yaml", "z.yaml"]
 
 
 def test_blur_of_an_edge_is_the_normal_cdf():

@@ -171,16 +171,13 @@ def compensated_masks(job, masks: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
         )
     if "print-through" in kinds:
         masks = compensate_print_through(masks, exposures, model)
-    yield from masks
+    return iter(masks)  # a plain function: a missing resin or map fails before any rendering
 
 
 def compensate_rendered(job, rendered: Iterable) -> Iterator:
     """Build's rendered layers (PNG bytes) decoded, corrected and encoded again, in order."""
-    import hashlib
     from collections import deque
-    from dataclasses import replace
 
-    from dlpprep.export.png import encode_gray
     from dlpprep.inspect.readers import decode_layer
 
     pending: deque = deque()
@@ -190,10 +187,21 @@ def compensate_rendered(job, rendered: Iterable) -> Iterator:
             pending.append(r)
             yield decode_layer(r.png)
 
+    corrected = compensated_masks(job, masks())
     binary = job.setup.antialias == "none" and "irradiance" not in (
         job.spec.exposure.compensate or []
     )
-    for img in compensated_masks(job, masks()):
+    return _encoded(corrected, pending, binary)
+
+
+def _encoded(corrected: Iterator[np.ndarray], pending, binary: bool) -> Iterator:
+    """Each corrected mask as its rendered layer's PNG, solid count and hash."""
+    import hashlib
+    from dataclasses import replace
+
+    from dlpprep.export.png import encode_gray
+
+    for img in corrected:
         r = pending.popleft()
         png = encode_gray(np.ascontiguousarray(img))
         solid = float(np.count_nonzero(img)) if binary else float(img.sum(dtype=np.uint64)) / 255.0
