@@ -197,3 +197,28 @@ def test_irradiance_compensation_through_build(tmp_path, write_job):
     # dose ∝ grey · I: equal to 255 · min(I) within half a grey level
     assert np.allclose((img * grid)[lit], 255 * 0.7, atol=0.5 * 1.0 + 1e-6)
     assert img[30, 30] == pytest.approx(round(255 * 0.7 / 1.0), abs=1)  # the brightest cell
+
+
+def test_simulate_terminated_leaves_nothing(built):
+    """SIGTERM while the PNG stack is being written: exit 130, no folder, no staging left."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    d, out = built
+    target = d / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dlpprep", "simulate", str(out["plain"][0]), "-o", str(target)]
+        + ["--z-samples", "64", "-q", "--no-features"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while not list(d.glob(".killed.*")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "finished before the signal: make the stack larger"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err
+    assert not target.exists() and not list(d.glob(".killed.*"))

@@ -11,6 +11,18 @@ from dlpprep.console import counted_bar, err_console
 from dlpprep.errors import DlpprepError
 
 
+def _terminate_as_interrupt() -> None:
+    """SIGTERM (and SIGHUP) end the command like Ctrl-C: partial outputs are removed."""
+    import signal
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            signal.signal(sig, stop)
+
+
 def _new_path(path: str | None, option: str, inputs: list[Path]) -> Path | None:
     """An output path that is neither an input nor an existing file."""
     if path is None:
@@ -54,6 +66,7 @@ def simulate(archive, resin, printer, z_samples, output, report, as_json, no_fea
     from dlpprep.inspect import open_archive
     from dlpprep.profiles import load_printer, load_resin
 
+    _terminate_as_interrupt()
     arc = open_archive(archive)
     out = _new_path(output, "-o", [arc.path])
     rep = _new_path(report, "--report", [arc.path])
@@ -137,6 +150,7 @@ def working_curve(printer, resin, output, fmt, panes, pane_mm, as_json):
     from dlpprep.asprinted.calibrate import windowpane_job
     from dlpprep.profiles import load_printer, load_resin
 
+    _terminate_as_interrupt()
     pr, rs = load_printer(printer), load_resin(resin)
     out = _new_path(output, "-o", [])
     if out.is_dir():
