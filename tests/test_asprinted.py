@@ -150,6 +150,11 @@ def test_tunnel_under_roof_predicted_low_and_compensated_at_design():
         assert np.array_equal(cured.any(axis=axes), cured_c.any(axis=axes))
     # the tunnel's floor and walls stay where they were
     assert np.array_equal(cured[: 12 * 4], cured_c[: 12 * 4])
+    # dimmed (grey-level jobs): the ceiling within one z-sample, the outside still unchanged
+    dimmed = list(compensate_print_through(masks, [seconds] * len(masks), model, dim=True))
+    _, cured_d = _run(dimmed, seconds, model)
+    assert abs(_tunnel_top_um(cured_d, model) - ceiling) <= h / 4 + 1e-9
+    assert np.array_equal(cured[:, outside], cured_d[:, outside])
 
 
 def test_compensation_streams_and_leaves_roofless_parts_alone():
@@ -253,3 +258,33 @@ def test_compensated_columns_put_every_roof_at_its_designed_height(runs):
                 j += 1
             predicted = (j + 1) * h / n
         assert abs(predicted - top * h) <= h / 2 + h / n + 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(runs=st.lists(st.tuples(st.integers(8, 14), st.integers(1, 12)), min_size=2, max_size=5))
+def test_dimmed_compensation_puts_thin_roofs_at_their_height_too(runs):
+    """With grey dimming every roof, one layer thick included, ends at its designed underside
+    within 1 µm (the 1/255 grey step; the light of the next roof up, through ≥ 8 void layers,
+    adds E·a⁹/Ec ≈ 0.3 % of Ec, 0.2 µm); dimming never brightens."""
+    model = _model(n=8)
+    n, h = model.z_samples, model.layer_um
+    column = [True] * 3
+    tops = []
+    for void, solid in runs:
+        column += [False] * void
+        tops.append(len(column))
+        column += [True] * solid
+    masks = [np.full((1, 1), 255 if c else 0, np.uint8) for c in column]
+    fixed = list(compensate_print_through(masks, [30.0] * len(masks), model, dim=True))
+    assert all(f[0, 0] <= m[0, 0] for f, m in zip(fixed, masks, strict=True))
+    assert any(0 < f[0, 0] < 255 for f in fixed), "some layer is dimmed"
+    layers = list(predict(fixed, [30.0] * len(fixed), model, (0, 1, 0, 1)))
+    dose = np.array([p.dose_top[0, 0] for p in layers])
+    for top in tops:
+        # the closed form at the designed underside: the dose there from the layers above
+        # (B of the roof's first layer, carried down one layer's thickness) is Ec
+        at_underside = dose[top] * math.exp(-h / model.dp_um)
+        depth = model.dp_um * math.log(at_underside / model.ec_mj_cm2)  # > 0: cures below
+        assert abs(depth) <= 1.0 + 1e-9
+        cured = np.concatenate([p.cured[:, 0, 0] for p in layers])
+        assert not cured[top * n - 1] and cured[top * n]  # open just below, cured just above

@@ -41,15 +41,46 @@ def dark_layers(doses: tuple[float, ...], a: float, ec: float) -> tuple[int, ...
     return tuple(out)
 
 
+def dimmed_layers(
+    doses: tuple[float, ...], a: float, ec: float
+) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    """(m(n), g(n)) for n = 1 … len(doses): the most roof layers left dark with which the
+    roof still reaches its designed underside, and the fraction g of light for the layer just
+    above them that makes the dose there exactly Ec: D₀(m+1) + g·E_m·a^{m+1} = Ec.
+    A roof that does not reach Ec below it even fully lit keeps m = 0, g = 1."""
+    ms, gs = [], []
+    for n in range(1, len(doses) + 1):
+        m, g = 0, 1.0
+        for mm in range(n - 1, -1, -1):
+            d0 = sum(doses[i] * a ** (i + 1) for i in range(mm, n))
+            if d0 >= ec:
+                m, g = mm, 1.0 - (d0 - ec) / (doses[mm] * a ** (mm + 1))
+                break
+        ms.append(m)
+        gs.append(g)
+    return tuple(ms), tuple(gs)
+
+
 def compensate_print_through(
-    masks: Iterable[np.ndarray], exposures_s: list[float], model: DoseModel
+    masks: Iterable[np.ndarray],
+    exposures_s: list[float],
+    model: DoseModel,
+    dim: bool = False,
 ) -> Iterator[np.ndarray]:
-    """The masks in order, roof layers that print-through cures anyway left dark (0)."""
+    """The masks in order, roof layers that print-through cures anyway left dark (0); with
+    ``dim`` the first lit layer of each roof is dimmed (grey levels) so that the roof ends at
+    its designed underside to a fraction of a layer, thin roofs included."""
     k = model.lookahead_layers(model.dose_mj_cm2(max(exposures_s, default=0.0)))
     a = model.attenuation
-    tables = lru_cache(maxsize=64)(
-        lambda doses: np.array((0, *dark_layers(doses, a, model.ec_mj_cm2)))
-    )
+    ec = model.ec_mj_cm2
+
+    def table(doses):
+        if not dim:
+            return np.array((0, *dark_layers(doses, a, ec))), None
+        m, g = dimmed_layers(doses, a, ec)
+        return np.array((0, *m)), np.array((1.0, *g))
+
+    tables = lru_cache(maxsize=64)(table)
     buf: list[tuple[np.ndarray, np.ndarray]] = []  # (mask, its solid)
     state = {"start": None, "below": None, "next": 0}
     for img in masks:
@@ -92,20 +123,30 @@ def _emit(buf, count, k, state, exposures_s, model, tables) -> Iterator[np.ndarr
             off = j - st
             n = np.minimum(off + ups[i].ravel()[idx], k)
             lo = int(st.min())
-            table = np.stack([_row(j0, k, exposures_s, model, tables) for j0 in range(lo, j + 1)])
-            dark = idx[off < table[st - lo, n]]
-            if dark.size:
+            rows = [_row(j0, k, exposures_s, model, tables) for j0 in range(lo, j + 1)]
+            m = np.stack([r[0] for r in rows])[st - lo, n]
+            dark = idx[off < m]
+            dim = None
+            if rows[0][1] is not None:
+                g = np.stack([r[1] for r in rows])[st - lo, n]
+                sel = (off == m) & (g < 1.0)
+                dim = (idx[sel], g[sel])
+            if dark.size or (dim is not None and dim[0].size):
                 img = img.copy()
-                img.ravel()[dark] = 0
+                flat = img.ravel()
+                flat[dark] = 0
+                if dim is not None:
+                    flat[dim[0]] = np.rint(flat[dim[0]] * dim[1]).astype(np.uint8)
         yield img
 
 
-def _row(j0: int, k: int, exposures_s, model, tables) -> np.ndarray:
-    """m(n) for n = 0 … k of a roof starting at layer j0 (padded with its last value)."""
+def _row(j0: int, k: int, exposures_s, model, tables):
+    """(m, g) for n = 0 … k of a roof starting at layer j0 (padded with their last value)."""
     stop = min(j0 + k, len(exposures_s))
     doses = tuple(round(model.dose_mj_cm2(exposures_s[q]), 9) for q in range(j0, stop))
-    row = tables(doses)
-    return np.pad(row, (0, k + 1 - len(row)), mode="edge")
+    m, g = tables(doses)
+    pad = (0, k + 1 - len(m))
+    return np.pad(m, pad, mode="edge"), None if g is None else np.pad(g, pad, mode="edge")
 
 
 def flatten_irradiance(mask: np.ndarray, relative: np.ndarray) -> np.ndarray:
@@ -169,8 +210,9 @@ def compensated_masks(job, masks: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
             model.z_samples,
             model.blur_sigma_px,
         )
-    if "print-through" in kinds:
-        masks = compensate_print_through(masks, exposures, model)
+    if "print-through" in kinds:  # dimmed where the job already prints grey levels
+        dim = job.setup.antialias != "none"
+        masks = compensate_print_through(masks, exposures, model, dim=dim)
     return iter(masks)  # a plain function: a missing resin or map fails before any rendering
 
 
