@@ -222,3 +222,19 @@ def test_simulate_terminated_leaves_nothing(built):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err
     assert not target.exists() and not list(d.glob(".killed.*"))
+
+
+def test_every_subpackage_is_installed():
+    """pyproject's explicit package list names every folder of dlpprep/ with an __init__.py
+    (an unlisted one, like a new dlpprep.asprinted, would be missing from the wheel)."""
+    import tomllib
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    listed = set(
+        tomllib.loads((repo / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
+    found = {
+        ".".join(p.parent.relative_to(repo).parts) for p in (repo / "dlpprep").rglob("__init__.py")
+    }
+    assert found <= listed, f"not installed: {sorted(found - listed)}"
