@@ -24,13 +24,27 @@ from dlpprep.design.architecture import Design
 from dlpprep.design.grading import make_grade, solve_scaffold
 from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
 from dlpprep.errors import JobError
-from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord
+from dlpprep.export import (
+    WRITERS,
+    ArchiveMeta,
+    ArchiveTotals,
+    LayerRecord,
+    format_for_path,
+    with_suffix_for,
+)
 from dlpprep.export.png import encode_gray, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
 from dlpprep.placement import orientation_matrix, place
 from dlpprep.plate import plate_setup, uses_plate
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
+from dlpprep.safety import (
+    check_frame,
+    check_layer_count,
+    safe_file_stem,
+    signals_blocked,
+    worker_signals,
+)
 from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup
 
 MIN_FEATURE_PX = 3  # vendor guidance: features ≥ 3 × pixel
@@ -151,23 +165,43 @@ def _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt) 
     notes: list[str] = []
     if hasattr(setup, "burn_in_plan"):  # a plate's pad layers are burn-in layers
         plan, notes = setup.burn_in_plan(plan)
-    fmt = fmt or spec.output.format or printer.archive_format
-    if fmt not in WRITERS:
-        raise JobError(
-            f"unknown format '{fmt}'",
-            field="output.format",
-            fix="choose one of " + ", ".join(sorted(WRITERS)),
-        )
-    if output is not None:
-        out = Path(output)
-    elif spec.output.path:
-        out = Path(spec.output.path)
-        out = out if out.is_absolute() else base_dir / out
-    else:
-        out = Path.cwd() / (spec.name + WRITERS[fmt].suffix)
+    out, fmt = output_target(spec, base_dir, printer, output, fmt)
+    check_layer_count(setup.layer_count)
     job = ResolvedJob(spec, base_dir, printer, resin, design, setup, plan, out, fmt)
+    _refuse_subpixel_features(job)
     job.warnings += notes + _check(job)
     return job
+
+
+def output_target(spec, base_dir: Path, printer, output, fmt) -> tuple[Path, str]:
+    """Output path and format: ``-o``, else ``output.path`` (relative to the job's folder), else
+    the job name (made a safe file name) in the current folder; the format agrees with it."""
+    if output is not None:
+        out, where = Path(output), "--output"
+    elif spec.output.path:
+        out, where = Path(spec.output.path).expanduser(), "output.path"
+        out = out if out.is_absolute() else base_dir / out
+    else:
+        out, where = None, "name"
+    fmt = format_for_path(out, fmt or spec.output.format, printer.archive_format, where)
+    if out is None:
+        return Path.cwd() / (safe_file_stem(spec.name) + WRITERS[fmt].suffix), fmt
+    return with_suffix_for(out, fmt), fmt
+
+
+def _refuse_subpixel_features(job: ResolvedJob) -> None:
+    """A pore or strut under one pixel cannot be printed at all: an error, not a warning."""
+    if job.design is None:
+        return
+    pitch_um = max(job.printer.projector.pixel_pitch_um)
+    for what, size in (("strut", job.design.strut_um), ("pore", job.design.pore_um)):
+        if not size >= pitch_um:
+            raise JobError(
+                f"designed {what} {size:.3g} µm is under one pixel of {pitch_um:g} µm and "
+                "cannot print",
+                field=f"scaffold.{what}_um",
+                fix=f"at least {MIN_FEATURE_PX * pitch_um:g} µm ({MIN_FEATURE_PX} pixels)",
+            )
 
 
 def _check(job: ResolvedJob) -> list[str]:
@@ -245,6 +279,12 @@ def _init_worker(setup: SliceSetup, step: int) -> None:
     _THUMB_STEP = step
 
 
+def _init_pool_worker(setup: SliceSetup, step: int) -> None:
+    """A worker's start: SIGINT ignored (the parent decides), SIGTERM ends it quietly."""
+    worker_signals()
+    _init_worker(setup, step)
+
+
 def _render(k: int) -> RenderedLayer:
     assert _WORKER is not None
     img = _WORKER.layer(k)
@@ -269,7 +309,9 @@ def render_layers(setup: SliceSetup, jobs: int = 1, step: int = 8) -> Iterator[R
             yield _render(k)
         return
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    with ctx.Pool(jobs, initializer=_init_worker, initargs=(setup, step)) as pool:
+    with signals_blocked():  # workers start with signals held, then ignore SIGINT
+        pool = ctx.Pool(jobs, initializer=_init_pool_worker, initargs=(setup, step))
+    with pool:  # leaving it (done, error, signal, generator closed) terminates the workers
         chunk = max(1, min(8, n // (jobs * 8)))
         if setup.skin_mm > 0:  # consecutive layers share their neighbours' distance transforms
             chunk = max(chunk, min(32, n // (jobs * 4)))
@@ -324,9 +366,11 @@ def build(
     voxel = px * py * setup.layer_mm
     records: list[LayerRecord] = []
     height_map: np.ndarray | None = None
+    check_frame(pr.resolution, "--jobs", processes=min(jobs, max(1, n)))
     writer = WRITERS[job.format](job.output, meta)
+    layers = render_layers(setup, jobs, step)
     try:
-        for r in render_layers(setup, jobs, step):
+        for r in layers:
             writer.add_layer(r.index, r.png)
             records.append(
                 LayerRecord(
@@ -347,8 +391,11 @@ def build(
         )
         path = writer.finish(totals)
     except BaseException:
+        layers.close()  # stop the workers before the temporary goes
         writer.abort()
         raise
+    finally:
+        layers.close()
     size = path.stat().st_size if path.is_file() else sum(f.stat().st_size for f in path.iterdir())
     return BuildResult(
         path, n, size, time.perf_counter() - t0, volume, totals.print_time_s, records

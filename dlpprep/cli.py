@@ -13,6 +13,7 @@ import click
 
 from dlpprep import __version__
 from dlpprep.errors import DlpprepError
+from dlpprep.safety import TEMPORARIES, Interrupted, install_signal_handlers
 
 # command name → (module, attribute); a module is imported only when its command runs (or for
 # --help), so `dlpprep build` does not pay for scipy.ndimage, matplotlib or pyserial
@@ -42,14 +43,22 @@ class _Group(click.Group):
         return getattr(importlib.import_module(module), attr)
 
     def invoke(self, ctx: click.Context):
+        install_signal_handlers()  # SIGINT/SIGTERM/SIGHUP unwind like Ctrl-C
         try:
             return super().invoke(ctx)
         except DlpprepError as e:
+            TEMPORARIES.cleanup()
             click.echo(f"error: {e}", err=True)
             sys.exit(e.exit_code)
-        except KeyboardInterrupt:
-            click.echo("interrupted", err=True)
-            sys.exit(130)
+        except KeyboardInterrupt as e:
+            TEMPORARIES.cleanup()
+            name = e.name if isinstance(e, Interrupted) else "SIGINT"
+            click.echo(f"interrupted by {name}; temporary files removed", err=True)
+            sys.exit(e.exit_code if isinstance(e, Interrupted) else 130)
+        except RecursionError:
+            TEMPORARIES.cleanup()
+            click.echo("error: input nested too deeply (simplify the file)", err=True)
+            sys.exit(2)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

@@ -7,17 +7,27 @@ This schema is the user's contract (docs/job-file.md). Unknown keys are errors w
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from dlpprep.errors import JobError
 from dlpprep.profiles import format_validation_error
+from dlpprep.yamlfile import check_shape, read_yaml
+
+MAX_SIZE_MM = 10_000.0  # no build volume is larger; also the bound on positions and origins
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+# every number in a job is finite (allow_inf_nan=False) and within one of these ranges
+Mm = Annotated[float, Field(gt=0, le=MAX_SIZE_MM)]
+Coord = Annotated[float, Field(ge=-MAX_SIZE_MM, le=MAX_SIZE_MM)]
+Angle = Annotated[float, Field(ge=-3600, le=3600)]
+FeatureUm = Annotated[float, Field(ge=1, le=100_000)]
+Fraction = Annotated[float, Field(gt=0, lt=1)]
 
 
 def _positive3(v: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -27,28 +37,28 @@ def _positive3(v: tuple[float, float, float]) -> tuple[float, float, float]:
 
 
 class BoxSpec(_Strict):
-    size_mm: tuple[float, float, float]
+    size_mm: tuple[Mm, Mm, Mm]
     _pos = field_validator("size_mm")(_positive3)
 
 
 class EllipsoidSpec(_Strict):
-    size_mm: tuple[float, float, float]
+    size_mm: tuple[Mm, Mm, Mm]
     _pos = field_validator("size_mm")(_positive3)
 
 
 class SphereSpec(_Strict):
-    diameter_mm: float = Field(gt=0)
+    diameter_mm: Mm
 
 
 class CylinderSpec(_Strict):
-    diameter_mm: float = Field(gt=0)
-    height_mm: float = Field(gt=0)
+    diameter_mm: Mm
+    height_mm: Mm
 
 
 class MeshSpec(_Strict):
     path: str
     units: Literal["mm", "cm", "m", "in", "um"] = "mm"
-    scale: float = Field(gt=0, default=1.0)
+    scale: float = Field(gt=0, le=1e6, default=1.0)
 
 
 SHAPE_KINDS = ("box", "cylinder", "sphere", "ellipsoid", "mesh")
@@ -81,10 +91,10 @@ class ObjectSpec(_Strict):
 class GradeSpec(_Strict):
     """Porosity or pore size varying linearly along a part axis or inward from the surface."""
 
-    porosity: tuple[float, float] | None = None
-    pore_um: tuple[float, float] | None = None
+    porosity: tuple[Fraction, Fraction] | None = None
+    pore_um: tuple[FeatureUm, FeatureUm] | None = None
     along: Literal["x", "y", "z"] | None = None
-    from_surface_mm: float | None = Field(default=None, gt=0)
+    from_surface_mm: Mm | None = None
 
     @model_validator(mode="after")
     def _one_each(self) -> GradeSpec:
@@ -105,21 +115,24 @@ class GradeSpec(_Strict):
 
 class ScaffoldSpec(_Strict):
     type: str = "gyroid"
-    pore_um: float | None = None
-    strut_um: float | None = None
-    porosity: float | None = None
+    pore_um: FeatureUm | None = None
+    strut_um: FeatureUm | None = None
+    porosity: Fraction | None = None
     method: Literal["exact", "paper"] = "exact"
     frame: Literal["part", "machine"] = Field(
         default="part", description="lattice fixed to the part (rotates with it) or the printer"
     )
-    origin_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    origin_mm: tuple[Coord, Coord, Coord] = (0.0, 0.0, 0.0)
     pore_definition: Literal["diagonal", "inscribed_sphere"] = Field(
         default="diagonal",
         description="pore_um as the [111] chord (the paper's) or the largest inscribed sphere",
     )
     grade: GradeSpec | None = None
     skin_um: float = Field(
-        default=0.0, ge=0, description="solid shell of this thickness under the object's surface"
+        default=0.0,
+        ge=0,
+        le=MAX_SIZE_MM * 1000,
+        description="solid shell of this thickness under the object's surface",
     )
     skin_faces: list[Literal["top", "bottom", "sides"]] = Field(
         default_factory=lambda: ["top", "bottom", "sides"],
@@ -129,18 +142,18 @@ class ScaffoldSpec(_Strict):
 
 
 class Rotation(_Strict):
-    rx: float = 0.0
-    ry: float = 0.0
-    rz: float = 0.0
+    rx: Angle = 0.0
+    ry: Angle = 0.0
+    rz: Angle = 0.0
 
 
 class BurnIn(_Strict):
-    layers: int = Field(ge=0)
-    s: float = Field(gt=0)
+    layers: int = Field(ge=0, le=10_000)
+    s: float = Field(gt=0, le=3600)
 
 
 class ExposureSpec(_Strict):
-    layer_s: float | None = Field(default=None, gt=0)
+    layer_s: float | None = Field(default=None, gt=0, le=3600)
     burn_in: BurnIn | None = None
 
 
@@ -152,7 +165,9 @@ class OutputSpec(_Strict):
 class SlicingSpec(_Strict):
     antialias: Literal["none", "gradient", "supersample"] = "none"
     supersample: int = Field(default=4, ge=2, le=16)
-    jobs: int | None = Field(default=None, ge=1, description="worker processes; default: cores")
+    jobs: int | None = Field(
+        default=None, ge=1, le=256, description="worker processes; default: cores"
+    )
 
 
 class BoundarySpec(_Strict):
@@ -173,7 +188,7 @@ class PartSpec(_Strict):
     scaffold: ScaffoldSpec | None = None
     orientation: Literal["vertical", "45", "90"] | Rotation = "vertical"
     copies: int = Field(default=1, ge=1, le=1000)
-    position_mm: tuple[float, float] | None = None
+    position_mm: tuple[Coord, Coord] | None = None
     boundary: Boundary | None = None
 
     @field_validator("orientation", mode="before")
@@ -198,12 +213,14 @@ class BaseSpec(_Strict):
 
 class SupportsSpec(_Strict):
     enabled: bool = True
-    tip_diameter_mm: float = Field(default=0.3, gt=0)
-    diameter_mm: float = Field(default=0.4, gt=0)
+    tip_diameter_mm: float = Field(default=0.3, gt=0, le=50)
+    diameter_mm: float = Field(default=0.4, gt=0, le=50)
     angle_deg: float = Field(default=30.0, ge=0, lt=90)
-    spacing_mm: float = Field(default=2.5, gt=0)
-    height_mm: float = Field(default=1.0, ge=0, description="clearance under the lowest point")
-    tip_length_mm: float = Field(default=0.6, gt=0)
+    spacing_mm: float = Field(default=2.5, gt=0, le=1000)
+    height_mm: float = Field(
+        default=1.0, ge=0, le=1000, description="clearance under the lowest point"
+    )
+    tip_length_mm: float = Field(default=0.6, gt=0, le=1000)
 
     @model_validator(mode="after")
     def _tip_not_wider(self) -> SupportsSpec:
@@ -213,7 +230,7 @@ class SupportsSpec(_Strict):
 
 
 class PackingSpec(_Strict):
-    gap_mm: float = Field(default=2.0, ge=0)
+    gap_mm: float = Field(default=2.0, ge=0, le=1000)
 
 
 def _orientation_value(v: Any) -> Any:
@@ -227,20 +244,20 @@ def _orientation_value(v: Any) -> Any:
 
 
 class JobSpec(_Strict):
-    name: str = Field(min_length=1)
-    printer: str
+    name: str = Field(min_length=1, max_length=200)
+    printer: str = Field(min_length=1, max_length=4096)
     printer_overrides: dict[str, Any] = Field(default_factory=dict)
-    resin: str | None = None
+    resin: str | None = Field(default=None, min_length=1, max_length=4096)
     object: ObjectSpec | None = None
     parts: list[PartSpec] | None = Field(default=None, min_length=1)
     scaffold: ScaffoldSpec | None = None
     orientation: Literal["vertical", "45", "90"] | Rotation = "vertical"
-    position_mm: tuple[float, float] | None = None
+    position_mm: tuple[Coord, Coord] | None = None
     base: BaseSpec | None = None
     supports: SupportsSpec | None = None
     boundary: Boundary = "keep"
     packing: PackingSpec = Field(default_factory=PackingSpec)
-    layer_um: float = Field(default=50.0, gt=0, le=1000)
+    layer_um: float = Field(default=50.0, ge=1, le=1000)
     exposure: ExposureSpec = Field(default_factory=ExposureSpec)
     output: OutputSpec = Field(default_factory=OutputSpec)
     slicing: SlicingSpec = Field(default_factory=SlicingSpec)
@@ -249,6 +266,13 @@ class JobSpec(_Strict):
     @classmethod
     def _orientation_str(cls, v: Any) -> Any:
         return _orientation_value(v)
+
+    @field_validator("name")
+    @classmethod
+    def _printable_name(cls, v: str) -> str:
+        if any(ord(c) < 32 or ord(c) == 127 for c in v) or not v.strip():
+            raise ValueError("the name must be printable text (no control characters)")
+        return v
 
     @model_validator(mode="after")
     def _object_or_parts(self) -> JobSpec:
@@ -267,6 +291,7 @@ def parse_job(data: Any, base_dir: Path | None = None, source: str = "job") -> t
     """Validate a job mapping; return it with the folder that relative paths resolve against."""
     if not isinstance(data, dict):
         raise JobError(f"{source} must be a mapping of keys (see docs/job-file.md)")
+    check_shape(data, source, JobError)
     try:
         spec = JobSpec.model_validate(data)
     except ValidationError as e:
@@ -277,16 +302,5 @@ def parse_job(data: Any, base_dir: Path | None = None, source: str = "job") -> t
 def load_job(path: str | Path) -> tuple[JobSpec, Path]:
     """Read and validate a job file; relative paths in it resolve against its folder."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise JobError(f"job file not found: {p}", fix="check the path") from None
-    except OSError as e:
-        raise JobError(f"cannot read job file {p}: {e.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise JobError(f"{p} is not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+    data = read_yaml(p, "job file", JobError)
     return parse_job(data, p.resolve().parent, str(p))

@@ -13,16 +13,25 @@ import difflib
 import os
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from dlpprep.errors import ProfileError
+from dlpprep.safety import MAX_SIDE_PX, check_frame
+from dlpprep.yamlfile import check_shape, read_yaml
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # every number finite (no NaN, no infinity) and, below, within a physical range
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+Pixels = Annotated[int, Field(gt=0, le=MAX_SIDE_PX)]
+PitchUm = Annotated[float, Field(ge=0.1, le=10_000)]
+SizeMm = Annotated[float, Field(gt=0, le=10_000)]
+Seconds = Annotated[float, Field(gt=0, le=3600)]
+Speed = Annotated[float, Field(gt=0, le=100_000)]
 
 
 class _Sourced(_Strict):
@@ -39,8 +48,10 @@ class _Sourced(_Strict):
 
 
 class Projector(_Sourced):
-    resolution_px: tuple[int, int] = Field(description="(x, y) pixels as the image is sent")
-    pixel_pitch_um: tuple[float, float] = Field(description="(x, y) pixel size on the build plane")
+    resolution_px: tuple[Pixels, Pixels] = Field(description="(x, y) pixels as the image is sent")
+    pixel_pitch_um: tuple[PitchUm, PitchUm] = Field(
+        description="(x, y) pixel size on the build plane"
+    )
     mirror_x: bool = False
     mirror_y: bool = False
     orientation: Literal["landscape", "portrait"] = "landscape"
@@ -53,41 +64,45 @@ class Projector(_Sourced):
 
 
 class Build(_Sourced):
-    area_mm: tuple[float, float]
-    max_height_mm: float = Field(gt=0)
-    layer_heights_um: list[float] = Field(default_factory=lambda: [25.0, 50.0, 100.0])
+    area_mm: tuple[SizeMm, SizeMm]
+    max_height_mm: SizeMm
+    layer_heights_um: list[Annotated[float, Field(gt=0, le=1000)]] = Field(
+        default_factory=lambda: [25.0, 50.0, 100.0], max_length=1000
+    )
 
 
 class Light(_Sourced):
-    wavelength_nm: float = Field(gt=0)
-    irradiance_mw_dm2: float = Field(gt=0, description="irradiance on the build plane, mW/dm²")
+    wavelength_nm: float = Field(ge=100, le=2000)
+    irradiance_mw_dm2: float = Field(
+        gt=0, le=1e7, description="irradiance on the build plane, mW/dm²"
+    )
 
 
 class Exposure(_Sourced):
-    layer_s: float = Field(gt=0)
-    burn_in_layers: int = Field(ge=0, default=0)
-    burn_in_s: float = Field(gt=0, default=60.0)
-    fade_layers: int = Field(ge=0, default=0)
+    layer_s: Seconds
+    burn_in_layers: int = Field(ge=0, le=10_000, default=0)
+    burn_in_s: Seconds = 60.0
+    fade_layers: int = Field(ge=0, le=10_000, default=0)
 
 
 class Motion(_Sourced):
-    lift_mm: float = Field(ge=0, default=5.0)
-    lift_speed_mm_min: float = Field(gt=0, default=60.0)
-    retract_speed_mm_min: float = Field(gt=0, default=150.0)
-    wait_before_exposure_s: float = Field(ge=0, default=1.0)
-    burn_in_lift_mm: float | None = None
-    burn_in_lift_speed_mm_min: float | None = None
+    lift_mm: float = Field(ge=0, le=1000, default=5.0)
+    lift_speed_mm_min: Speed = 60.0
+    retract_speed_mm_min: Speed = 150.0
+    wait_before_exposure_s: float = Field(ge=0, le=3600, default=1.0)
+    burn_in_lift_mm: float | None = Field(default=None, ge=0, le=1000)
+    burn_in_lift_speed_mm_min: Speed | None = None
 
 
 class Serial(_Sourced):
-    baud: int = 115200
+    baud: int = Field(default=115200, gt=0, le=10_000_000)
     bytesize: Literal[5, 6, 7, 8] = 8
     parity: Literal["N", "E", "O", "M", "S"] = "N"
     stopbits: Literal[1, 2] = 1
     protocol: Literal["marlin"] = "marlin"
-    max_in_flight: int = Field(ge=1, default=1)
-    timeout_s: float = Field(gt=0, default=5.0)
-    long_command_timeout_s: float = Field(gt=0, default=600.0)
+    max_in_flight: int = Field(ge=1, le=1000, default=1)
+    timeout_s: float = Field(gt=0, le=86400, default=5.0)
+    long_command_timeout_s: float = Field(gt=0, le=86400, default=600.0)
     upload_start_command: str = Field(
         default="M28 {name}", description="sent before YMODEM; {name} and {size} are filled in"
     )
@@ -131,14 +146,22 @@ class ResinProfile(_Strict):
     notes: str = ""
     source: str | None = None
     nominal: bool = False
-    penetration_depth_um: float = Field(gt=0, description="Dp of the Jacobs working curve")
-    critical_energy_mj_cm2: float = Field(gt=0, description="Ec of the Jacobs working curve")
-    density_g_ml: float = Field(gt=0, default=1.1)
+    penetration_depth_um: float = Field(gt=0, le=1e5, description="Dp of the Jacobs working curve")
+    critical_energy_mj_cm2: float = Field(
+        gt=0, le=1e5, description="Ec of the Jacobs working curve"
+    )
+    density_g_ml: float = Field(gt=0, le=30, default=1.1)
     overcure_margin: float = Field(
-        ge=0, default=0.25, description="required cure depth beyond the layer, as a fraction"
+        ge=0,
+        le=100,
+        default=0.25,
+        description="required cure depth beyond the layer, as a fraction",
     )
     print_through_factor: float = Field(
-        gt=1, default=4.0, description="cure depth above this × layer warns of print-through"
+        gt=1,
+        le=1000,
+        default=4.0,
+        description="cure depth above this × layer warns of print-through",
     )
 
     @model_validator(mode="after")
@@ -183,12 +206,7 @@ def available(kind: Kind) -> dict[str, Path]:
 
 
 def _read_yaml(path: Path) -> dict[str, Any]:
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ProfileError(f"file not found: {path}", fix="check the path") from None
-    except yaml.YAMLError as e:
-        raise ProfileError(f"{path} is not valid YAML: {e}".splitlines()[0]) from None
+    data = read_yaml(path, "profile", ProfileError)
     if not isinstance(data, dict):
         raise ProfileError(f"{path} must hold a mapping of fields")
     return data
@@ -251,6 +269,8 @@ def _load(kind: Kind, ref: str | Path, overrides: dict[str, Any] | None, base_di
             path = base_dir / path
         if not path.exists():
             raise ProfileError(f"profile file not found: {path}", field=label, fix="check the path")
+        if not path.is_file():
+            raise ProfileError(f"{path} is not a file", field=label, fix="give a YAML profile")
     else:
         known = available(kind)
         if ref_s not in known:
@@ -261,12 +281,16 @@ def _load(kind: Kind, ref: str | Path, overrides: dict[str, Any] | None, base_di
     data = _read_yaml(path)
     data.setdefault("id", path.stem)
     if overrides:
+        check_shape(overrides, f"{label}_overrides", ProfileError)
         data = deep_merge(data, overrides)
+    prefix = f"{label}_overrides" if overrides else f"{label} profile {path.name}"
     try:
-        return model.model_validate(data)
+        profile = model.model_validate(data)
     except ValidationError as e:
-        prefix = f"{label}_overrides" if overrides else f"{label} profile {path.name}"
         raise ProfileError(format_validation_error(e, prefix, model)) from None
+    if isinstance(profile, PrinterProfile):
+        check_frame(profile.resolution, f"{prefix}.projector.resolution_px")
+    return profile
 
 
 def load_printer(

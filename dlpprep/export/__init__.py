@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from dlpprep.errors import JobError
 from dlpprep.export.chitubox import ChituboxZipWriter
 from dlpprep.export.common import ArchiveMeta, ArchiveTotals, ArchiveWriter, LayerRecord
 from dlpprep.export.folder import PngFolderWriter
@@ -19,4 +22,61 @@ except ModuleNotFoundError as _e:  # pragma: no cover - until the module exists
     if _e.name != "dlpprep.export.sl1":
         raise
 
-__all__ = ["WRITERS", "ArchiveMeta", "ArchiveTotals", "ArchiveWriter", "LayerRecord"]
+# file extensions that name a format; a PNG folder has none of these
+EXTENSIONS: dict[str, str] = {".zip": "zip", ".sl1": "sl1", ".sl1s": "sl1"}
+
+
+def output_kind(fmt: str) -> str:
+    """``"folder"`` for the PNG folder, ``"archive"`` for the zip formats."""
+    return "folder" if fmt == "png" else "archive"
+
+
+def format_for_path(path: Path | None, fmt: str | None, default: str, field: str) -> str:
+    """The format to write: the one asked for, else the output's extension, else ``default``.
+
+    A format that contradicts the extension, or an extension that names no format, is refused.
+    """
+    if fmt is not None and fmt not in WRITERS:
+        raise JobError(f"unknown format '{fmt}'", field="output.format", fix=_choices())
+    if path is None:
+        return fmt or default
+    ext = path.suffix.lower()
+    implied = EXTENSIONS.get(ext)
+    if implied is None and ext and (fmt or default) != "png":
+        raise JobError(
+            f"extension '{path.suffix}' of {path.name} names no archive format",
+            field=field,
+            fix="end the path in .zip or .sl1, or use a folder name with output.format png",
+        )
+    chosen = fmt or implied or default
+    if implied is not None and chosen != implied:
+        raise JobError(
+            f"format {chosen} contradicts the extension of {path.name} ({implied})",
+            field=field,
+            fix=f"end the path in {WRITERS[chosen].suffix or 'no extension (a folder)'} "
+            f"or choose format {implied}",
+        )
+    return chosen
+
+
+def with_suffix_for(path: Path, fmt: str) -> Path:
+    """``path`` with the format's extension added when it has none (``part`` → ``part.zip``)."""
+    suffix = WRITERS[fmt].suffix
+    return path.with_name(path.name + suffix) if suffix and not path.suffix else path
+
+
+def _choices() -> str:
+    return "choose one of " + ", ".join(sorted(WRITERS))
+
+
+__all__ = [
+    "EXTENSIONS",
+    "WRITERS",
+    "ArchiveMeta",
+    "ArchiveTotals",
+    "ArchiveWriter",
+    "LayerRecord",
+    "format_for_path",
+    "output_kind",
+    "with_suffix_for",
+]

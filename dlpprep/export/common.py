@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -19,6 +18,7 @@ from typing import Any
 from dlpprep import __version__
 from dlpprep.exposure import ExposurePlan
 from dlpprep.profiles import PrinterProfile
+from dlpprep.safety import TEMPORARIES, keep_output, make_parents, make_temp_file
 
 FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -104,11 +104,8 @@ class AtomicFile:
 
     def __init__(self, target: Path):
         self.target = Path(target)
-        self.target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{self.target.name}.", suffix=".partial", dir=self.target.parent
-        )
-        self.tmp = Path(tmp)
+        make_parents(self.target)  # folders made here are removed again if the run fails
+        fd, self.tmp = make_temp_file(self.target)  # registered: removed on error or signal
         self.file = os.fdopen(fd, "w+b")
 
     def commit(self) -> None:
@@ -117,12 +114,14 @@ class AtomicFile:
         self.file.close()
         os.chmod(self.tmp, 0o644)
         os.replace(self.tmp, self.target)
+        TEMPORARIES.keep(self.tmp)
+        keep_output(self.target)
 
     def abort(self) -> None:
         try:
             self.file.close()
         finally:
-            self.tmp.unlink(missing_ok=True)
+            TEMPORARIES.remove(self.tmp)
 
 
 def dlpprep_json(meta: ArchiveMeta, totals: ArchiveTotals, fmt: str) -> bytes:

@@ -1,17 +1,30 @@
 """PNG folder: the ChiTuBox layout unzipped (``1.png …``, ``run.gcode``, ``dlpprep.json``).
 
-Written into a temporary folder beside the target and renamed into place when complete.
+Written into a temporary folder beside the target and renamed into place when complete. The
+folder carries dlpprep's marker (``.dlpprep-folder``); an existing target is replaced only when
+it is empty or holds that marker and nothing but the files dlpprep writes (checked before the
+build by :func:`dlpprep.safety.claim_output` and again here), file by file, never by ``rmtree``.
 """
 
 from __future__ import annotations
 
-import shutil
-import tempfile
+import json
+import os
 from pathlib import Path
 
-from dlpprep.errors import ArchiveError
+from dlpprep import __version__
 from dlpprep.export.chitubox import ChituboxZipWriter, layer_name, run_gcode
 from dlpprep.export.common import ArchiveMeta, ArchiveTotals, dlpprep_json
+from dlpprep.safety import (
+    FOLDER_MARKER,
+    TEMPORARIES,
+    claim_output,
+    folder_entries,
+    keep_output,
+    make_parents,
+    make_temp_dir,
+    remove_made_tree,
+)
 
 
 class PngFolderWriter(ChituboxZipWriter):
@@ -19,14 +32,10 @@ class PngFolderWriter(ChituboxZipWriter):
     suffix = ""
 
     def __init__(self, path: Path, meta: ArchiveMeta):  # noqa: D107 - no zip here
-        self.path = Path(path)
+        self.path = claim_output(path, "folder", field="output.path")
         self.meta = meta
-        if self.path.exists() and not self.path.is_dir():
-            raise ArchiveError(f"{self.path} exists and is not a folder", field="output.path")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(
-            tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent)
-        )
+        make_parents(self.path)
+        self.tmp = make_temp_dir(self.path)  # registered: removed on error or signal
 
     def add_layer(self, index: int, png: bytes) -> None:
         (self.tmp / layer_name(index)).write_bytes(png)
@@ -35,11 +44,37 @@ class PngFolderWriter(ChituboxZipWriter):
         (self.tmp / "preview.png").write_bytes(totals.preview_png)
         (self.tmp / "run.gcode").write_text(run_gcode(self.meta, totals), encoding="ascii")
         (self.tmp / "dlpprep.json").write_bytes(dlpprep_json(self.meta, totals, self.format))
+        marker = {"tool": "dlpprep", "version": __version__, "format": self.format}
+        (self.tmp / FOLDER_MARKER).write_text(json.dumps(marker) + "\n", encoding="ascii")
         self.tmp.chmod(0o755)
-        if self.path.exists():
-            shutil.rmtree(self.path)
-        self.tmp.rename(self.path)
+        aside = _move_aside(self.path)
+        try:
+            os.rename(self.tmp, self.path)  # onto an empty folder or a new name
+        except BaseException:
+            if aside is not None:
+                os.rename(aside, self.path)
+            raise
+        TEMPORARIES.keep(self.tmp)
+        if aside is not None:
+            _remove_dlpprep_folder(aside)
+        keep_output(self.path)
         return self.path
 
     def abort(self) -> None:
-        shutil.rmtree(self.tmp, ignore_errors=True)
+        remove_made_tree(self.tmp)
+
+
+def _move_aside(path: Path) -> Path | None:
+    """Rename a non-empty PNG folder dlpprep wrote (marker checked again) out of the way."""
+    if not path.exists() or not folder_entries(path):
+        return None
+    aside = path.with_name(f".{path.name}.{os.getpid()}.old")
+    os.rename(path, aside)
+    return aside
+
+
+def _remove_dlpprep_folder(path: Path) -> None:
+    """Remove the files dlpprep wrote in ``path`` one by one, then the folder if empty."""
+    for f in folder_entries(path):
+        f.unlink()
+    path.rmdir()

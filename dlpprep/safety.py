@@ -1,0 +1,417 @@
+"""Data safety: output-path guards, this run's temporaries, signals, and the memory bound.
+
+The promise (docs/safety.md): a command writes only to a path it creates, or to a file or
+folder dlpprep made before; never onto one of its own inputs, never into a folder it did not
+make. Everything temporary is registered here and removed on error, exit or signal; nothing
+else is ever removed.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import os
+import re
+import shutil
+import signal
+import stat
+import tempfile
+import zipfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Literal
+
+from dlpprep.errors import DlpprepError
+
+FOLDER_MARKER = ".dlpprep-folder"  # in every PNG folder dlpprep writes
+SIGNATURE = b"dlpprep:generated"  # embedded in the single files dlpprep writes
+_SIGNATURE_SPAN = 64 * 1024  # where the signature is looked for: first and last 64 KB
+# the only names a PNG folder written by dlpprep holds (a folder with anything else is refused)
+_FOLDER_ENTRY = re.compile(r"(\d+\.png|preview\.png|run\.gcode|dlpprep\.json|\.dlpprep-folder)")
+
+OutputKind = Literal["archive", "folder", "file"]
+
+
+class OutputError(DlpprepError):
+    """An output path that would overwrite or destroy something dlpprep did not make."""
+
+
+# ------------------------------------------------------------------------------ temporaries
+
+
+class Temporaries:
+    """Paths this run created and has not kept: removed on error, exit or signal.
+
+    Only the process that registered a path removes it (forked workers inherit the registry but
+    never clean it up).
+    """
+
+    def __init__(self) -> None:
+        self._paths: dict[Path, str] = {}
+        self._pid = os.getpid()
+
+    def add(self, path: Path, kind: Literal["file", "tree", "dir"]) -> Path:
+        """Register ``path`` (a file, a folder tree this run made, or a folder removed if empty)."""
+        self._paths[Path(path)] = kind
+        return Path(path)
+
+    def keep(self, path: Path) -> None:
+        """The path is now a finished output: never remove it."""
+        self._paths.pop(Path(path), None)
+
+    def remove(self, path: Path) -> None:
+        """Remove one registered temporary now (nothing happens for unregistered paths)."""
+        kind = self._paths.pop(Path(path), None)
+        if kind is not None:
+            _remove(Path(path), kind)
+
+    def cleanup(self) -> None:
+        """Remove every registered temporary, newest first."""
+        if os.getpid() != self._pid:
+            return
+        for path, kind in reversed(list(self._paths.items())):
+            _remove(path, kind)
+        self._paths.clear()
+
+    def __contains__(self, path: object) -> bool:
+        return isinstance(path, str | Path) and Path(path) in self._paths
+
+
+def _remove(path: Path, kind: str) -> None:
+    with contextlib.suppress(OSError):
+        if kind == "file":
+            path.unlink(missing_ok=True)
+        elif kind == "tree":
+            shutil.rmtree(path, ignore_errors=True)  # a folder this run created (registered)
+        else:
+            path.rmdir()  # only if still empty
+
+
+TEMPORARIES = Temporaries()
+atexit.register(TEMPORARIES.cleanup)
+
+
+def make_temp_file(target: Path) -> tuple[int, Path]:
+    """A registered temporary file beside ``target`` (``.NAME.XXXX.partial``)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+    return fd, TEMPORARIES.add(Path(tmp), "file")
+
+
+def make_temp_dir(target: Path) -> Path:
+    """A registered temporary folder beside ``target`` (``.NAME.XXXX.partial``)."""
+    tmp = tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+    return TEMPORARIES.add(Path(tmp), "tree")
+
+
+def remove_made_tree(path: Path) -> None:
+    """Remove a folder tree only if this run created it (registered); otherwise refuse."""
+    if Path(path) not in TEMPORARIES:
+        raise RuntimeError(f"refusing to remove {path}: this run did not create it")
+    TEMPORARIES.remove(Path(path))
+
+
+def make_parents(path: Path) -> None:
+    """Create the missing folders above ``path``; they are removed again if the run fails."""
+    missing = []
+    p = Path(path).parent
+    while not p.exists():
+        missing.append(p)
+        p = p.parent
+    for d in reversed(missing):
+        d.mkdir()
+        TEMPORARIES.add(d, "dir")
+
+
+def keep_output(path: Path) -> None:
+    """A finished output: it and the folders made for it stay."""
+    TEMPORARIES.keep(path)
+    for d in Path(path).parents:
+        TEMPORARIES.keep(d)
+
+
+def write_atomic(target: Path, data: bytes) -> Path:
+    """Write ``data`` to a temporary beside ``target`` and rename it over ``target``."""
+    target = Path(target)
+    make_parents(target)
+    fd, tmp = make_temp_file(target)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    finally:
+        TEMPORARIES.remove(tmp)  # gone after the rename; removed if anything failed
+    keep_output(target)
+    return target
+
+
+# ------------------------------------------------------------------------------ output guards
+
+
+def claim_output(
+    path: str | Path,
+    kind: OutputKind,
+    *,
+    inputs: Iterable[str | Path | None] = (),
+    field: str = "--output",
+) -> Path:
+    """Check before any work that writing ``path`` destroys nothing; return it absolute.
+
+    Refused (exit 2, naming ``field`` and the path): one of ``inputs``; a folder holding an input;
+    a path under an existing file or in a folder that cannot be written; a symbolic link; an
+    existing file or folder that dlpprep did not write (no signature or marker).
+    """
+    p = Path(os.path.abspath(Path(path).expanduser()))
+    _refuse_inputs(p, kind, inputs, field)
+    _check_parent(p, field)
+    if os.path.lexists(p):
+        if p.is_symlink():
+            raise OutputError(
+                f"{p} is a symbolic link", field=field, fix="name the real file or a new path"
+            )
+        _check_existing(p, kind, field)
+    return p
+
+
+def _refuse_inputs(p: Path, kind: OutputKind, inputs, field: str) -> None:
+    real = os.path.realpath(p)
+    for i in inputs:
+        if i is None:
+            continue
+        ri = os.path.realpath(Path(i).expanduser())
+        if ri == real:
+            raise OutputError(
+                f"{p} is an input of this command", field=field, fix="choose another output path"
+            )
+        if kind == "folder" and ri.startswith(real.rstrip(os.sep) + os.sep):
+            raise OutputError(
+                f"{p} holds an input of this command ({i})",
+                field=field,
+                fix="choose another output folder",
+            )
+
+
+def _check_parent(p: Path, field: str) -> None:
+    anc = p.parent
+    while not os.path.lexists(anc):
+        anc = anc.parent
+    if not anc.is_dir():
+        raise OutputError(
+            f"{p} is under {anc}, which is a file", field=field, fix="choose another path"
+        )
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise OutputError(
+            f"cannot write in {anc} (permission denied)",
+            field=field,
+            fix="choose a folder you can write to",
+        )
+
+
+def _check_existing(p: Path, kind: OutputKind, field: str) -> None:
+    mode = p.stat().st_mode
+    if kind == "folder":
+        if not stat.S_ISDIR(mode):
+            raise OutputError(
+                f"{p} exists and is not a folder", field=field, fix="choose another path"
+            )
+        if not is_dlpprep_folder(p):
+            raise OutputError(
+                f"{p} is a folder dlpprep did not write (not empty, no {FOLDER_MARKER} marker, "
+                "or holding other files)",
+                field=field,
+                fix="name a new or empty folder",
+            )
+        return
+    if stat.S_ISDIR(mode):
+        raise OutputError(f"{p} is a folder", field=field, fix="name a file")
+    if not stat.S_ISREG(mode):
+        raise OutputError(f"{p} is not a regular file", field=field, fix="choose another path")
+    ours = is_dlpprep_archive(p) if kind == "archive" else carries_signature(p)
+    if not ours:
+        raise OutputError(
+            f"{p} exists and was not written by dlpprep",
+            field=field,
+            fix="remove it yourself or choose another path",
+        )
+
+
+def is_dlpprep_folder(p: Path) -> bool:
+    """An empty folder, or one holding dlpprep's marker and only the files dlpprep writes."""
+    names = [e.name for e in os.scandir(p)]
+    if not names:
+        return True
+    if FOLDER_MARKER not in names:
+        return False
+    return all(_FOLDER_ENTRY.fullmatch(n) and (p / n).is_file() for n in names)
+
+
+def folder_entries(p: Path) -> list[Path]:
+    """The files of a dlpprep PNG folder (checked again just before it is replaced)."""
+    if not is_dlpprep_folder(p):
+        raise OutputError(
+            f"{p} changed while building and is no longer a folder dlpprep wrote",
+            field="output.path",
+            fix="name a new folder",
+        )
+    return [p / e.name for e in os.scandir(p)]
+
+
+def is_dlpprep_archive(p: Path) -> bool:
+    """A zip (ChiTuBox or SL1) that dlpprep wrote: it holds a ``dlpprep.json``."""
+    try:
+        with zipfile.ZipFile(p) as zf:
+            return "dlpprep.json" in zf.namelist()
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return False
+
+
+def carries_signature(p: Path) -> bool:
+    """True when the file holds :data:`SIGNATURE` near its start or end (files dlpprep wrote)."""
+    try:
+        with open(p, "rb") as f:
+            head = f.read(_SIGNATURE_SPAN)
+            size = os.fstat(f.fileno()).st_size
+            tail = b""
+            if size > _SIGNATURE_SPAN:
+                f.seek(max(_SIGNATURE_SPAN, size - _SIGNATURE_SPAN))
+                tail = f.read()
+    except OSError:
+        return False
+    return SIGNATURE in head or SIGNATURE in tail or is_dlpprep_archive(p)
+
+
+def sign_png(data: bytes) -> bytes:
+    """A PNG with a ``tEXt`` chunk ``Software: dlpprep:generated`` after IHDR."""
+    import struct
+    import zlib
+
+    if data[:8] != b"\x89PNG\r\n\x1a\n":
+        return data
+    end = 8 + 8 + struct.unpack(">I", data[8:12])[0] + 4  # signature, IHDR chunk
+    body = b"tEXt" + b"Software\0" + SIGNATURE
+    chunk = struct.pack(">I", len(body) - 4) + body + struct.pack(">I", zlib.crc32(body))
+    return data[:end] + chunk + data[end:]
+
+
+def sign_text(text: str, comment: str = "<!-- {} -->") -> str:
+    """Text output with the signature as a trailing comment (``{}`` is the signature)."""
+    return text.rstrip("\n") + "\n" + comment.format(SIGNATURE.decode()) + "\n"
+
+
+# ------------------------------------------------------------------------------ names
+
+
+def safe_file_stem(name: str) -> str:
+    """A job name usable as a file name: no path separators, no ``..``, no leading dot."""
+    s = re.sub(r"[\x00-\x1f/\\:]+", "_", name)
+    s = s.replace("..", "_").strip(" .")
+    return s[:120] or "job"
+
+
+# ------------------------------------------------------------------------------ signals
+
+EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
+
+
+class Interrupted(KeyboardInterrupt):
+    """A signal ended the command (SIGINT, SIGTERM, SIGHUP); unwinding removes temporaries."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES.get(self.signum, 128 + self.signum)
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name
+
+
+def _raise_interrupted(signum: int, _frame) -> None:
+    for s in EXIT_CODES:  # a second signal must not interrupt the cleanup
+        signal.signal(s, signal.SIG_IGN)
+    raise Interrupted(signum)
+
+
+def install_signal_handlers() -> None:
+    """SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the main thread."""
+    for s in EXIT_CODES:
+        signal.signal(s, _raise_interrupted)
+
+
+@contextlib.contextmanager
+def signals_blocked() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM/SIGHUP while forking workers (they start with them blocked)."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, set(EXIT_CODES))
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def worker_signals() -> None:
+    """In a worker: ignore SIGINT (the parent decides), die quietly on SIGTERM/SIGHUP."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, set(EXIT_CODES))
+
+
+# ------------------------------------------------------------------------------ memory
+
+MAX_SIDE_PX = 65535  # PNG allows more; no printer or archive header here needs it
+MAX_FRAME_PX = 200_000_000  # hard cap on one layer image (a 16K × 12K projector)
+MAX_LAYERS = 200_000
+# bytes one rendering process holds per frame pixel (masks, float32 coordinates and fields,
+# anti-aliasing temporaries); measured peak RSS over frame size, see docs/safety.md
+WORK_BYTES_PER_PX = 48
+
+
+def available_memory_bytes() -> int | None:
+    """MemAvailable from /proc/meminfo (Linux), else physical memory, else None."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_frame(resolution: tuple[int, int], field: str, processes: int = 1) -> None:
+    """Refuse a frame that cannot be held (per side, hard cap, or ``processes`` × working set)."""
+    rx, ry = resolution
+    if max(rx, ry) > MAX_SIDE_PX or rx * ry > MAX_FRAME_PX:
+        raise DlpprepError(
+            f"a {rx} × {ry} px frame is beyond dlpprep's limit ({MAX_SIDE_PX} px a side, "
+            f"{MAX_FRAME_PX:,} px a frame)",
+            field=field,
+            fix="give the projector's real resolution",
+        )
+    need = rx * ry * WORK_BYTES_PER_PX * processes
+    avail = available_memory_bytes()
+    if avail is not None and need > avail:
+        raise DlpprepError(
+            f"rendering {rx} × {ry} px frames in {processes} process(es) needs about "
+            f"{need / 2**30:.1f} GiB, this machine has {avail / 2**30:.1f} GiB available",
+            field=field if processes == 1 else "--jobs",
+            fix="use fewer worker processes (--jobs)" if processes > 1 else "a smaller projector",
+        )
+
+
+def check_layer_count(layers: int, field: str = "layer_um") -> None:
+    """Refuse a job with more layers than any printer prints (before any allocation)."""
+    if layers > MAX_LAYERS:
+        raise DlpprepError(
+            f"{layers:,} layers is above the limit of {MAX_LAYERS:,}",
+            field=field,
+            fix="use a thicker layer",
+        )
