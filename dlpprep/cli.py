@@ -42,6 +42,20 @@ class _Group(click.Group):
         module, attr = _COMMANDS[name]
         return getattr(importlib.import_module(module), attr)
 
+    def main(self, *args, **kwargs):
+        """Usage errors (a bad flag value) also as one line: ``error: <message>``, exit 2."""
+        try:
+            rv = super().main(*args, standalone_mode=False, **kwargs)
+        except click.exceptions.Exit as e:
+            sys.exit(e.exit_code)
+        except click.exceptions.Abort:
+            click.echo("interrupted", err=True)
+            sys.exit(130)
+        except click.ClickException as e:
+            click.echo(f"error: {e.format_message()} (see '{_help_for(e)}')", err=True)
+            sys.exit(e.exit_code)
+        sys.exit(rv if isinstance(rv, int) else 0)  # --help and --version return their code
+
     def invoke(self, ctx: click.Context):
         install_signal_handlers()  # SIGINT/SIGTERM/SIGHUP unwind like Ctrl-C
         try:
@@ -59,6 +73,15 @@ class _Group(click.Group):
             TEMPORARIES.cleanup()
             click.echo("error: input nested too deeply (simplify the file)", err=True)
             sys.exit(2)
+
+
+def _help_for(e: click.ClickException) -> str:
+    """``dlpprep SUBCOMMAND --help`` for the command a usage error came from."""
+    names, ctx = [], getattr(e, "ctx", None)
+    while ctx is not None and ctx.parent is not None:
+        names.append(ctx.info_name)
+        ctx = ctx.parent
+    return " ".join(["dlpprep", *reversed(names), "--help"])
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

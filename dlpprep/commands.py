@@ -14,6 +14,7 @@ from rich.table import Table
 from dlpprep.console import counted_bar, err_console, out_console
 from dlpprep.design import ARCHITECTURES, design_scaffold
 from dlpprep.errors import DlpprepError
+from dlpprep.safety import FiniteFloat
 
 
 def _human_bytes(n: float) -> str:
@@ -25,9 +26,11 @@ def _human_bytes(n: float) -> str:
 
 
 @click.command()
-@click.option("--pore-um", type=float, help="pore size along [111], µm")
-@click.option("--strut-um", type=float, help="strut size along [111], µm")
-@click.option("--porosity", type=float, help="void volume fraction, 0..1")
+@click.option("--pore-um", type=FiniteFloat(min=1, max=100_000), help="pore size along [111], µm")
+@click.option("--strut-um", type=FiniteFloat(min=1, max=100_000), help="strut size along [111], µm")
+@click.option(
+    "--porosity", type=FiniteFloat(min=0, min_open=True, max=1), help="void volume fraction, 0..1"
+)
 @click.option(
     "--type",
     "type_",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import math
 import os
 import re
 import shutil
@@ -20,6 +21,8 @@ import zipfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Literal
+
+import click
 
 from dlpprep.errors import DlpprepError
 
@@ -415,3 +418,32 @@ def check_layer_count(layers: int, field: str = "layer_um") -> None:
             field=field,
             fix="use a thicker layer",
         )
+
+
+# ------------------------------------------------------------------------------ CLI numbers
+
+
+class FiniteFloat(click.ParamType):
+    """A click float that refuses NaN and infinity, and values outside [min, max]."""
+
+    name = "number"
+
+    def __init__(
+        self, min: float | None = None, max: float | None = None, min_open: bool = False
+    ) -> None:
+        self.min, self.max, self.min_open = min, max, min_open
+
+    def convert(self, value, param, ctx) -> float:
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(x):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        low_bad = self.min is not None and (x <= self.min if self.min_open else x < self.min)
+        if low_bad or (self.max is not None and x > self.max):
+            lo = "-∞" if self.min is None else f"{self.min:g}"
+            hi = "∞" if self.max is None else f"{self.max:g}"
+            bracket = "(" if self.min_open else "["
+            self.fail(f"{value!r} is not in {bracket}{lo}, {hi}]", param, ctx)
+        return x

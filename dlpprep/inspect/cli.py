@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
@@ -10,6 +11,7 @@ from rich.table import Table
 
 from dlpprep.console import err_console, out_console
 from dlpprep.errors import DlpprepError
+from dlpprep.safety import FiniteFloat
 
 
 @click.command()
@@ -31,7 +33,11 @@ from dlpprep.errors import DlpprepError
     "(default: the job's, from dlpprep.json)",
 )
 @click.option("--printer", help="printer profile whose irradiance the cure-depth check uses")
-@click.option("--irradiance", type=float, help="irradiance on the build plane, mW/dm²")
+@click.option(
+    "--irradiance",
+    type=FiniteFloat(min=0, min_open=True, max=1e7),
+    help="irradiance on the build plane, mW/dm²",
+)
 @click.option(
     "--threshold",
     type=click.IntRange(1, 255),
@@ -72,6 +78,7 @@ def inspect(
     irr = irradiance
     if irr is None and printer:
         irr = load_printer(printer).light.irradiance_mw_dm2
+    preview, report = _claim_outputs(archive, preview, report, resin, printer)
     arc = open_archive(archive)
     with Progress(
         TextColumn("{task.description}"),
@@ -97,14 +104,7 @@ def inspect(
             features=not no_features,
             progress=progress,
         )
-    if preview:
-        from dlpprep.inspect.report import write_preview
-
-        write_preview(res, preview)
-    if report:
-        from dlpprep.inspect.report import write_report
-
-        write_report(res, report)
+    _write_outputs(res, preview, report)
     if as_json:
         click.echo(json.dumps(res.to_dict(), indent=1, ensure_ascii=False))
     else:
@@ -115,6 +115,37 @@ def inspect(
             field="--strict",
             fix="see the warnings above",
         )
+
+
+def _claim_outputs(archive, preview, report, resin, printer):
+    """--preview and --report checked before reading: never the archive, a profile given by
+    path, each other, or a file dlpprep did not write."""
+    from dlpprep.safety import claim_output
+
+    inputs = [archive] + [p for p in (resin, printer) if p and p.endswith((".yaml", ".yml"))]
+    if preview and report and Path(preview).resolve() == Path(report).resolve():
+        raise DlpprepError(
+            f"{report} is also the --preview file", field="--report", fix="give two paths"
+        )
+    out = []
+    for path, field in ((preview, "--preview"), (report, "--report")):
+        out.append(claim_output(path, "file", inputs=inputs, field=field) if path else None)
+        inputs.append(out[-1])
+    return out
+
+
+def _write_outputs(res, preview, report) -> None:
+    """The montage PNG and the HTML report, each written atomically and signed as dlpprep's."""
+    from dlpprep.safety import sign_png, sign_text, write_atomic
+
+    if preview:
+        from dlpprep.inspect.report import montage_png
+
+        write_atomic(preview, sign_png(montage_png(res)))
+    if report:
+        from dlpprep.inspect.report import report_html
+
+        write_atomic(report, sign_text(report_html(res)).encode("utf-8"))
 
 
 def _summary(res) -> None:

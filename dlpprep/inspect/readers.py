@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import re
 import struct
 import zipfile
@@ -22,11 +23,16 @@ import numpy as np
 
 from dlpprep.errors import ArchiveError
 from dlpprep.export.chitubox import parse_header  # the same rule a strict reader applies
+from dlpprep.safety import MAX_FRAME_PX, MAX_SIDE_PX
 
 try:  # ISA-L inflates the same zlib streams several times faster
-    from isal.isal_zlib import decompress as _inflate
+    from isal.isal_zlib import decompressobj as _inflater
 except ImportError:  # pragma: no cover
-    from zlib import decompress as _inflate
+    from zlib import decompressobj as _inflater
+
+MAX_MEMBER_BYTES = 1 << 30  # no layer PNG or G-code of a real job is a GiB compressed or not
+MAX_TEXT_BYTES = 256 << 20  # run.gcode, config.ini, prusaslicer.ini, dlpprep.json
+MAX_LAYERS = 200_000
 
 SL1_FIRST_SLOW_LAYERS = 3  # SL1 firmware: layers at expTimeFirst before the fade
 # printers whose prusaslicer.ini may be missing (PrusaSlicer 2.5 PrusaResearch.ini)
@@ -78,23 +84,93 @@ class Archive:
 
     def _read(self, name: str) -> bytes:
         if self.format == "png":
-            return (self.path / name).read_bytes()
-        with zipfile.ZipFile(self.path) as zf:
-            return zf.read(name)
+            return read_file(self.path / name, MAX_MEMBER_BYTES)
+        with open_zip(self.path) as zf:
+            return read_member(zf, name, MAX_MEMBER_BYTES)
 
     def read_layer(self, k: int) -> np.ndarray:
-        return decode_layer(self._read(self.layer_names[k]), self.layer_names[k])
+        name = self.layer_names[k]
+        return decode_layer(self._read(name), name, self.resolution_px)
 
     def iter_layers(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
-        """Layers ``start``..``stop``-1 in order as (H, W) uint8 arrays, one decoded at a time."""
+        """Layers ``start``..``stop``-1 in order as (H, W) uint8 arrays, one decoded at a time;
+        a layer larger than the archive's resolution is an error (memory stays a few frames)."""
         names = self.layer_names[start:stop]
         if self.format == "png":
             for name in names:
-                yield decode_layer((self.path / name).read_bytes(), name)
+                data = read_file(self.path / name, MAX_MEMBER_BYTES)
+                yield decode_layer(data, name, self.resolution_px)
             return
-        with zipfile.ZipFile(self.path) as zf:
+        with open_zip(self.path) as zf:
             for name in names:
-                yield decode_layer(zf.read(name), name)
+                yield decode_layer(
+                    read_member(zf, name, MAX_MEMBER_BYTES), name, self.resolution_px
+                )
+
+
+def open_zip(path: Path) -> zipfile.ZipFile:
+    """A zip archive opened for reading; a damaged one is a one-line :class:`ArchiveError`."""
+    try:
+        return zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+        raise ArchiveError(f"{path.name} is not a readable zip archive: {e}") from None
+
+
+def read_member(zf: zipfile.ZipFile, name: str, limit: int) -> bytes:
+    """One member, CRC-checked, refused above ``limit`` bytes (declared or actual)."""
+    where = Path(zf.filename or "archive").name
+    try:
+        info = zf.getinfo(name)
+        if info.file_size > limit:
+            raise ArchiveError(
+                f"{where}: {name} declares {info.file_size:,} bytes, above the limit of {limit:,}"
+            )
+        with zf.open(info) as f:
+            data = f.read(limit + 1)
+    except KeyError:
+        raise ArchiveError(f"{where}: no member {name}") from None
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as e:
+        raise ArchiveError(f"{where}: member {name} is damaged ({e})") from None
+    except Exception as e:  # noqa: BLE001 - zlib.error and friends from a corrupt stream
+        raise ArchiveError(f"{where}: member {name} is damaged ({e})") from None
+    if len(data) > limit:
+        raise ArchiveError(f"{where}: {name} is larger than {limit:,} bytes")
+    return data
+
+
+def read_file(path: Path, limit: int) -> bytes:
+    """A file of a PNG folder, refused above ``limit`` bytes."""
+    try:
+        if path.stat().st_size > limit:
+            raise ArchiveError(f"{path} is larger than {limit:,} bytes")
+        return path.read_bytes()
+    except OSError as e:
+        raise ArchiveError(f"cannot read {path}: {e.strerror or e}") from None
+
+
+def _text(data: bytes) -> str:
+    return data.decode("utf-8", "replace")
+
+
+def png_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a PNG's IHDR, or None when ``data`` is not a PNG."""
+    if data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR" or len(data) < 24:
+        return None
+    return struct.unpack(">II", data[16:24])
+
+
+def check_frame_size(size: tuple[int, int], name: str, limit: tuple[int, int] | None) -> None:
+    """Refuse a layer image larger than ``limit`` (the archive's resolution) or the hard cap."""
+    w, h = size
+    if w <= 0 or h <= 0 or max(w, h) > MAX_SIDE_PX or w * h > MAX_FRAME_PX:
+        raise ArchiveError(
+            f"layer {name} declares a {w} × {h} px image, outside 1 … {MAX_SIDE_PX} px a side "
+            f"and {MAX_FRAME_PX:,} px a frame"
+        )
+    if limit is not None and (w > limit[0] or h > limit[1]):
+        raise ArchiveError(
+            f"layer {name} is {w} × {h} px, larger than the archive's {limit[0]} × {limit[1]} px"
+        )
 
 
 def _fast_gray(data: bytes) -> np.ndarray | None:
@@ -114,11 +190,12 @@ def _fast_gray(data: bytes) -> np.ndarray | None:
         elif kind == b"IEND":
             break
         pos += 12 + length
-    try:
-        raw = _inflate(b"".join(idat))
+    want = h * (w + 1)
+    try:  # never inflate more than the image needs (a crafted stream could be GBs)
+        raw = _inflater().decompress(b"".join(idat), want + 1)
     except Exception:  # noqa: BLE001 - corrupt stream: let Pillow report it
         return None
-    if len(raw) != h * (w + 1):
+    if len(raw) != want:
         return None
     rows = np.frombuffer(raw, dtype=np.uint8).reshape(h, w + 1)
     if rows[:, 0].any():
@@ -126,21 +203,32 @@ def _fast_gray(data: bytes) -> np.ndarray | None:
     return rows[:, 1:]
 
 
-def decode_layer(data: bytes, name: str = "layer") -> np.ndarray:
-    """A layer PNG as 8-bit grey (colour images are converted as a printer would show them)."""
+def decode_layer(
+    data: bytes, name: str = "layer", limit: tuple[int, int] | None = None
+) -> np.ndarray:
+    """A layer PNG as 8-bit grey (colour images are converted as a printer would show them).
+
+    The image's declared size is checked against ``limit`` (width, height) and the hard cap
+    before anything is decoded.
+    """
     from PIL import Image, UnidentifiedImageError
 
-    fast = _fast_gray(data)
-    if fast is not None:
-        return fast
-
+    size = png_size(data)
+    if size is not None:
+        check_frame_size(size, name, limit)
+        fast = _fast_gray(data)
+        if fast is not None:
+            return fast
     try:
         with Image.open(io.BytesIO(data)) as im:
+            check_frame_size(im.size, name, limit)
             if im.mode != "L":
                 im = im.convert("L")
             return np.asarray(im, dtype=np.uint8)
-    except (UnidentifiedImageError, OSError) as e:
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as e:
         raise ArchiveError(f"layer {name} is not a readable image: {e}") from None
+    except Image.DecompressionBombError as e:
+        raise ArchiveError(f"layer {name} is too large to decode: {e}") from None
 
 
 def open_archive(path: str | Path) -> Archive:
@@ -158,22 +246,22 @@ def open_archive(path: str | Path) -> Archive:
         return _chitubox(
             p,
             "png",
-            files["run.gcode"].read_text("utf-8", "replace"),
+            _text(read_file(files["run.gcode"], MAX_TEXT_BYTES)),
             set(files),
-            lambda n: (p / n).read_bytes(),
+            lambda n: read_file(p / n, MAX_MEMBER_BYTES),
         )
     if not zipfile.is_zipfile(p):
         raise ArchiveError(
             f"{p} is not a zip archive or a PNG folder",
             fix="give a .zip (ChiTuBox), .sl1 (Prusa) or a PNG folder",
         )
-    with zipfile.ZipFile(p) as zf:
+    with open_zip(p) as zf:
         names = set(zf.namelist())
         if "config.ini" in names:
             return _sl1(p, zf, names)
         if "run.gcode" in names:
-            gcode = zf.read("run.gcode").decode("utf-8", "replace")
-            return _chitubox(p, "zip", gcode, names, zf.read)
+            gcode = _text(read_member(zf, "run.gcode", MAX_TEXT_BYTES))
+            return _chitubox(p, "zip", gcode, names, lambda n: read_member(zf, n, MAX_MEMBER_BYTES))
     raise ArchiveError(
         f"{p} holds neither run.gcode (ChiTuBox) nor config.ini (SL1)",
         fix="give a ChiTuBox zip, an SL1/SL1S file or a PNG folder",
@@ -184,8 +272,9 @@ def _dlpprep_json(names: set[str], read) -> dict[str, Any] | None:
     if "dlpprep.json" not in names:
         return None
     try:
-        return json.loads(read("dlpprep.json"))
-    except (ValueError, KeyError):
+        doc = json.loads(read("dlpprep.json"))
+        return doc if isinstance(doc, dict) else None
+    except (ValueError, KeyError, RecursionError, ArchiveError):
         return None
 
 
@@ -205,7 +294,8 @@ def parse_gcode_layers(gcode: str) -> list[tuple[str, float, float | None]]:
         line = raw.strip()
         if line.startswith(";currPos:"):
             try:
-                z = float(line.split(":", 1)[1])
+                v = float(line.split(":", 1)[1])
+                z = v if math.isfinite(v) else z
             except ValueError:
                 pass
             continue
@@ -230,14 +320,33 @@ def parse_gcode_layers(gcode: str) -> list[tuple[str, float, float | None]]:
     return layers
 
 
-def _num(header: dict[str, str], *keys: str, default: float | None = None) -> float | None:
+def _num(
+    header: dict[str, str],
+    *keys: str,
+    default: float | None = None,
+    lo: float = 0.0,
+    hi: float = 1e9,
+    lo_open: bool = False,
+    where: str = "run.gcode",
+) -> float | None:
+    """The first of ``keys`` present in the header as a finite number in [lo, hi] (or (lo, hi]
+    with ``lo_open``); a value that is not one is an error naming the key and the range."""
     for k in keys:
         v = header.get(k)
-        if v not in (None, ""):
-            try:
-                return float(v)
-            except ValueError:
-                continue
+        if v in (None, ""):
+            continue
+        try:
+            x = float(v)
+        except ValueError:
+            x = math.nan
+        if not (math.isfinite(x) and (x > lo if lo_open else x >= lo) and x <= hi):
+            bracket = "(" if lo_open else "["
+            raise ArchiveError(
+                f"{where} {k} = {v!r} is not a number in {bracket}{lo:g}, {hi:g}]",
+                field=k,
+                fix="the archive's header is damaged; re-slice it",
+            )
+        return x
     return default
 
 
@@ -257,35 +366,42 @@ def _chitubox(path: Path, fmt: str, gcode: str, names: set[str], read) -> Archiv
         exposures = []
     if not layer_names:
         raise ArchiveError(f"{path.name} has no layer images")
-    total = _num(header, "totalLayer")
+    if len(layer_names) > MAX_LAYERS:
+        raise ArchiveError(f"{path.name} shows {len(layer_names):,} layers, above {MAX_LAYERS:,}")
+    total = _num(header, "totalLayer", hi=MAX_LAYERS)
     if total is not None and int(total) != len(layer_names):
         notes.append(f"header totalLayer {int(total)} but {len(layer_names)} layers shown")
-    bottom_n = int(_num(header, "bottomLayerCount", "bottomLayCount", default=0) or 0)
-    normal = _num(header, "normalExposureTime", default=None)
-    bottom = _num(header, "bottomLayerExposureTime", "bottomLayExposureTime", default=normal)
+    bottom_n = int(_num(header, "bottomLayerCount", "bottomLayCount", default=0, hi=MAX_LAYERS))
+    normal = _num(header, "normalExposureTime", default=None, hi=3600)
+    bottom = _num(
+        header, "bottomLayerExposureTime", "bottomLayExposureTime", default=normal, hi=3600
+    )
     if not exposures or not any(exposures):
         exposures = [(bottom if k < bottom_n else normal) or 0.0 for k in range(len(layer_names))]
     if normal is None:
         normal = exposures[-1]
     if bottom is None:
         bottom = exposures[0]
-    first = decode_layer(read(layer_names[0]), layer_names[0])
+    hx = _num(header, "resolutionX", lo=1, hi=MAX_SIDE_PX)
+    hy = _num(header, "resolutionY", lo=1, hi=MAX_SIDE_PX)
+    limit = (int(hx), int(hy)) if hx is not None and hy is not None else None
+    first = decode_layer(read(layer_names[0]), layer_names[0], limit)
     h, w = first.shape
-    rx = int(_num(header, "resolutionX", default=w))
-    ry = int(_num(header, "resolutionY", default=h))
+    rx, ry = limit or (w, h)
     if (rx, ry) != (w, h):
         notes.append(f"header resolution {rx} × {ry} but layer images are {w} × {h}")
-    mx, my = _num(header, "machineX"), _num(header, "machineY")
+    mx = _num(header, "machineX", lo=0, lo_open=True, hi=10_000)
+    my = _num(header, "machineY", lo=0, lo_open=True, hi=10_000)
     if not mx or not my:
         raise ArchiveError(
             f"{path.name}: run.gcode gives no machineX/machineY",
             fix="the pixel pitch cannot be known without them",
         )
-    layer_h = _num(header, "layerHeight")
+    layer_h = _num(header, "layerHeight", lo=0, lo_open=True, hi=10)
     zs = [s[2] for s in shown if s[2] is not None]
     if layer_h is None and len(zs) > 1:
         layer_h = float(np.median(np.diff(zs)))
-    if not layer_h:
+    if not layer_h or not 0 < layer_h <= 10:
         raise ArchiveError(f"{path.name}: no layerHeight in run.gcode")
     mirror = header.get("mirror")
     return Archive(
@@ -299,7 +415,7 @@ def _chitubox(path: Path, fmt: str, gcode: str, names: set[str], read) -> Archiv
         bottom_layer_count=bottom_n,
         bottom_exposure_s=bottom,
         exposure_s=normal,
-        machine_z_mm=_num(header, "machineZ"),
+        machine_z_mm=_num(header, "machineZ", lo=0, lo_open=True, hi=10_000),
         mirror=(mirror == "1", False) if mirror in ("0", "1") else None,
         machine=header.get("machineType", ""),
         header=header,
@@ -337,9 +453,9 @@ def sl1_exposures(n: int, first: float, normal: float, fade: int) -> list[float]
 
 
 def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
-    cfg = parse_ini(zf.read("config.ini").decode("utf-8", "replace"))
+    cfg = parse_ini(_text(read_member(zf, "config.ini", MAX_TEXT_BYTES)))
     printer = (
-        parse_ini(zf.read("prusaslicer.ini").decode("utf-8", "replace"))
+        parse_ini(_text(read_member(zf, "prusaslicer.ini", MAX_TEXT_BYTES)))
         if "prusaslicer.ini" in names
         else {}
     )
@@ -350,6 +466,8 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
     if not found:
         raise ArchiveError(f"{path.name}: no layer images {prefix}00000.png …")
     layer_names = [n for _, n in found]
+    if len(layer_names) > MAX_LAYERS:
+        raise ArchiveError(f"{path.name} stores {len(layer_names):,} layers, above {MAX_LAYERS:,}")
     if [i for i, _ in found] != list(range(len(found))):
         notes.append("layer image numbers are not consecutive from 00000")
     try:
@@ -360,30 +478,26 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
         notes.append(f"config.ini declares {declared} layers but {len(layer_names)} are stored")
     model = cfg.get("printerModel", printer.get("printer_model", ""))
     disp = {**_SL1_DISPLAYS.get(model, {}), **printer}
-    try:
-        dw, dh = float(disp["display_width"]), float(disp["display_height"])
-        px_x, px_y = int(disp["display_pixels_x"]), int(disp["display_pixels_y"])
-    except (KeyError, ValueError):
-        raise ArchiveError(
-            f"{path.name}: no display size in prusaslicer.ini and unknown printer model '{model}'"
-        ) from None
+    dw, dh, px_x, px_y = _sl1_display(disp, path, model)
     portrait = disp.get("display_orientation", "landscape") == "portrait"
-    first = decode_layer(zf.read(layer_names[0]), layer_names[0])
-    h, w = first.shape
     cols, rows = (px_y, px_x) if portrait else (px_x, px_y)
     size_c, size_r = (dh, dw) if portrait else (dw, dh)
+    name0 = layer_names[0]
+    first = decode_layer(read_member(zf, name0, MAX_MEMBER_BYTES), name0, (cols, rows))
+    h, w = first.shape
     if (w, h) != (cols, rows):
         notes.append(
             f"prusaslicer.ini display gives {cols} × {rows} px images, layers are {w} × {h}"
         )
-    try:
-        exp = float(cfg["expTime"])
-        first_s = float(cfg.get("expTimeFirst", exp))
-        fade = int(float(cfg.get("numFade", "0")))
-        layer_h = float(cfg["layerHeight"])
-    except (KeyError, ValueError) as e:
-        raise ArchiveError(f"{path.name}: config.ini lacks a valid {e}") from None
-    mz = printer.get("max_print_height")
+    ini = "config.ini"
+    exp = _num(cfg, "expTime", hi=3600, where=ini)
+    layer_h = _num(cfg, "layerHeight", lo=0, lo_open=True, hi=10, where=ini)
+    for key, v in (("expTime", exp), ("layerHeight", layer_h)):
+        if v is None:
+            raise ArchiveError(f"{path.name}: config.ini lacks a valid '{key}'", field=key)
+    first_s = _num(cfg, "expTimeFirst", default=exp, hi=3600, where=ini)
+    fade = int(_num(cfg, "numFade", default=0, hi=MAX_LAYERS, where=ini))
+    mz = _num(printer, "max_print_height", lo=0, lo_open=True, hi=10_000, where="prusaslicer.ini")
     return Archive(
         path=path,
         format="sl1",
@@ -396,10 +510,26 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
         bottom_exposure_s=first_s,
         exposure_s=exp,
         fade_layers=fade,
-        machine_z_mm=float(mz) if mz else 150.0 if model in _SL1_DISPLAYS else None,
+        machine_z_mm=mz if mz else 150.0 if model in _SL1_DISPLAYS else None,
         mirror=(disp.get("display_mirror_x") == "1", disp.get("display_mirror_y") == "1"),
         machine=model,
         header={**cfg, **{f"prusaslicer.{k}": v for k, v in printer.items()}},
-        dlpprep=_dlpprep_json(names, zf.read),
+        dlpprep=_dlpprep_json(names, lambda n: read_member(zf, n, MAX_TEXT_BYTES)),
         notes=notes,
     )
+
+
+def _sl1_display(disp: dict[str, str], path: Path, model: str) -> tuple[float, float, int, int]:
+    """Display width, height (mm) and pixels (x, y), each checked finite and in range."""
+    if not all(k in disp for k in ("display_width", "display_height")) or not all(
+        k in disp for k in ("display_pixels_x", "display_pixels_y")
+    ):
+        raise ArchiveError(
+            f"{path.name}: no display size in prusaslicer.ini and unknown printer model '{model}'"
+        )
+    where = "prusaslicer.ini"
+    dw = _num(disp, "display_width", lo=0, lo_open=True, hi=10_000, where=where)
+    dh = _num(disp, "display_height", lo=0, lo_open=True, hi=10_000, where=where)
+    px = _num(disp, "display_pixels_x", lo=1, hi=MAX_SIDE_PX, where=where)
+    py = _num(disp, "display_pixels_y", lo=1, hi=MAX_SIDE_PX, where=where)
+    return dw, dh, int(px), int(py)
