@@ -153,23 +153,10 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
         _after_build_checks(job, result, strict)
 
 
-def job_inputs(spec, base_dir: Path, job_file: str | Path) -> list[Path]:
-    """Every file a job reads: the job file, meshes, printer and resin profiles given by path."""
-    from dlpprep.profiles import available
-
-    paths = [Path(job_file)]
-    objects = [spec.object] if spec.object is not None else [p.object for p in spec.parts or []]
-    paths += [base_dir / o.mesh.path for o in objects if o is not None and o.mesh is not None]
-    for ref, kind in ((spec.printer, "printers"), (spec.resin, "resins")):
-        if ref:
-            known = available(kind)
-            paths.append(known[ref] if ref in known else base_dir / Path(ref).expanduser())
-    return paths
-
-
 def claim_build_output(job, job_file: str | Path, field: str) -> None:
     """Refuse, before slicing, an output that is an input or something dlpprep did not write."""
     from dlpprep.export import output_kind
+    from dlpprep.job import job_inputs
     from dlpprep.safety import claim_output
 
     inputs = job_inputs(job.spec, job.base_dir, job_file)

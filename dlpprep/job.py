@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from dlpprep.errors import JobError
-from dlpprep.profiles import format_validation_error
+from dlpprep.profiles import available, format_validation_error
 from dlpprep.yamlfile import check_shape, read_yaml
 
 MAX_SIZE_MM = 10_000.0  # no build volume is larger; also the bound on positions and origins
@@ -304,3 +304,16 @@ def load_job(path: str | Path) -> tuple[JobSpec, Path]:
     p = Path(path)
     data = read_yaml(p, "job file", JobError)
     return parse_job(data, p.resolve().parent, str(p))
+
+
+def job_inputs(spec: JobSpec, base_dir: Path, job_file: str | Path) -> list[Path]:
+    """Every file a job reads: the job file, meshes, printer and resin profiles given by path
+    (an output is never allowed to be one of them)."""
+    paths = [Path(job_file)]
+    objects = [spec.object] if spec.object is not None else [p.object for p in spec.parts or []]
+    paths += [base_dir / o.mesh.path for o in objects if o is not None and o.mesh is not None]
+    for ref, kind in ((spec.printer, "printers"), (spec.resin, "resins")):
+        if ref:
+            known = available(kind)
+            paths.append(known[ref] if ref in known else base_dir / Path(ref).expanduser())
+    return paths

@@ -22,6 +22,7 @@ import click
 import numpy as np
 
 from dlpprep.errors import DlpprepError, JobError
+from dlpprep.safety import sign_output, write_atomic
 
 DEFAULT_MAX_TRIANGLES = 4_000_000  # about 200 MB of binary STL
 FORMATS = {".stl": "stl", ".glb": "glb", ".3mf": "3mf", ".ply": "ply", ".obj": "obj"}
@@ -174,16 +175,13 @@ def export_3mf(vertices: np.ndarray, faces: np.ndarray, name: str = "dlpprep pre
     return buf.getvalue()
 
 
-def _atomic_write(target: Path, data: bytes) -> None:
-    from dlpprep.export.common import AtomicFile
+def _claim_mesh_output(output: Path, spec, base: Path, job_file) -> Path:
+    """-o checked before any work: not an input of the job, not a file dlpprep did not write."""
+    from dlpprep.job import job_inputs
+    from dlpprep.safety import claim_output
 
-    f = AtomicFile(target)
-    try:
-        f.file.write(data)
-        f.commit()
-    except BaseException:
-        f.abort()
-        raise
+    inputs = job_inputs(spec, base, job_file)
+    return claim_output(output, "file", inputs=inputs, field="--output")
 
 
 @click.command()
@@ -226,6 +224,7 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
             f"unknown mesh format '{output.suffix}'", field="--output", fix="use .stl, .glb or .3mf"
         )
     spec, base = load_job(job_file)
+    output = _claim_mesh_output(output, spec, base, job_file)
     job = resolve(spec, base)
     if not isinstance(job.setup, SliceSetup):
         raise JobError(
@@ -265,7 +264,7 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
         data = m.export(file_type=fmt)
     if isinstance(data, str):
         data = data.encode("utf-8")
-    _atomic_write(output, data)
+    write_atomic(output, sign_output(data, output.suffix))
     err_console.print(
         f"wrote {output} ({len(m.faces):,} triangles, {len(data) / 1e6:.1f} MB, "
         f"volume {m.volume:.1f} mm³, watertight: {'yes' if m.is_watertight else 'no'})"

@@ -94,9 +94,11 @@ TEMPORARIES = Temporaries()
 atexit.register(TEMPORARIES.cleanup)
 
 
-def make_temp_file(target: Path) -> tuple[int, Path]:
-    """A registered temporary file beside ``target`` (``.NAME.XXXX.partial``)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+def make_temp_file(target: Path, keep_suffix: bool = False) -> tuple[int, Path]:
+    """A registered temporary file beside ``target`` (``.NAME.XXXX.partial``, or with
+    ``keep_suffix`` ``.NAME.XXXX.partial.EXT`` for writers that pick the format by extension)."""
+    suffix = ".partial" + (target.suffix if keep_suffix else "")
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
     return fd, TEMPORARIES.add(Path(tmp), "file")
 
 
@@ -301,6 +303,49 @@ def sign_png(data: bytes) -> bytes:
 def sign_text(text: str, comment: str = "<!-- {} -->") -> str:
     """Text output with the signature as a trailing comment (``{}`` is the signature)."""
     return text.rstrip("\n") + "\n" + comment.format(SIGNATURE.decode()) + "\n"
+
+
+def sign_output(data: bytes, suffix: str) -> bytes:
+    """``data`` of a file format with dlpprep's signature where the format has room for it
+    (PNG text chunk, SVG/HTML comment, STL header, OBJ/PLY comment, GLB generator, zip
+    comment); other formats unchanged (an existing such file is then never overwritten)."""
+    suffix = suffix.lower()
+    if suffix == ".png":
+        return sign_png(data)
+    if suffix in (".svg", ".html", ".htm"):
+        return sign_text(data.decode("utf-8")).encode("utf-8")
+    if suffix == ".obj":
+        return b"# " + SIGNATURE + b"\n" + data
+    if suffix == ".stl" and not data.startswith(b"solid"):
+        return (SIGNATURE + b" preview").ljust(80, b" ") + data[80:]
+    if suffix == ".ply" and data.startswith(b"ply\nformat "):  # comment after the format line
+        end = data.index(b"\n", 4) + 1
+        return data[:end] + b"comment " + SIGNATURE + b"\n" + data[end:]
+    if suffix == ".glb":
+        return _sign_glb(data)
+    if suffix == ".3mf" and data[-22:-18] == b"PK\x05\x06" and data[-2:] == b"\0\0":
+        return data[:-2] + len(SIGNATURE).to_bytes(2, "little") + SIGNATURE  # zip comment
+    return data
+
+
+def _sign_glb(data: bytes) -> bytes:
+    """A binary glTF whose ``asset.generator`` names dlpprep (JSON chunk rewritten)."""
+    import json
+    import struct
+
+    magic, version, _ = struct.unpack("<4sII", data[:12])
+    n, kind = struct.unpack("<I4s", data[12:20])
+    if magic != b"glTF" or kind != b"JSON":
+        return data
+    doc = json.loads(data[20 : 20 + n])
+    doc.setdefault("asset", {})["generator"] = f"{SIGNATURE.decode()} (trimesh)"
+    js = json.dumps(doc, separators=(",", ":")).encode()
+    js += b" " * (-len(js) % 4)
+    rest = data[20 + n :]
+    total = 12 + 8 + len(js) + len(rest)
+    return (
+        struct.pack("<4sII", magic, version, total) + struct.pack("<I4s", len(js), kind) + js + rest
+    )
 
 
 # ------------------------------------------------------------------------------ names

@@ -11,6 +11,7 @@ from rich.table import Table
 from dlpprep.console import counted_bar, err_console, out_console
 from dlpprep.design.architecture import ARCHITECTURES
 from dlpprep.errors import DlpprepError
+from dlpprep.safety import FiniteFloat, claim_output
 
 
 @click.command()
@@ -29,8 +30,8 @@ from dlpprep.errors import DlpprepError
     type=click.IntRange(9, 2001),
     help="samples per axis of the 1 mm cell (the paper: 749)",
 )
-@click.option("--c-min", type=float, help="first level (default: −1.4 for the gyroid)")
-@click.option("--c-max", type=float, help="last level (default: 1.4 for the gyroid)")
+@click.option("--c-min", type=FiniteFloat(), help="first level (default: −1.4 for the gyroid)")
+@click.option("--c-max", type=FiniteFloat(), help="last level (default: 1.4 for the gyroid)")
 @click.option(
     "--steps",
     default=15,
@@ -58,6 +59,8 @@ def measure(type_, grid, c_min, c_max, steps, slab, no_spheres, plot_path, as_js
     """Measure porosity, [111] pore and strut, inscribed spheres and surface area over C."""
     from dlpprep.design.measure import default_levels, measure_level, residuals
 
+    if plot_path:  # checked before the sweep: never onto a file dlpprep did not write
+        plot_path = claim_output(plot_path, "file", field="--plot")
     cal = ARCHITECTURES[type_]
     levels = default_levels(type_, c_min, c_max, steps)
     lo, hi = getattr(cal, "level_range", (-1.5, 1.5))
@@ -85,9 +88,7 @@ def measure(type_, grid, c_min, c_max, steps, slab, no_spheres, plot_path, as_js
             )
     res = residuals(rows)
     if plot_path:
-        from dlpprep.design.measure_plot import plot_rows
-
-        plot_rows(rows, type_, grid, plot_path)
+        _write_plot(rows, type_, grid, plot_path)
     if as_json:
         click.echo(
             json.dumps(
@@ -136,6 +137,23 @@ def measure(type_, grid, c_min, c_max, steps, slab, no_spheres, plot_path, as_js
         out_console.print(f"max |{k}|: {v:.4g}" if "over" not in k else f"{k}: {v:.4f}")
     if plot_path:
         err_console.print(f"wrote {plot_path}")
+
+
+def _write_plot(rows, type_: str, grid: int, path) -> None:
+    """The figure drawn into a registered temporary (same extension), signed, renamed."""
+    import os
+
+    from dlpprep.design.measure_plot import plot_rows
+    from dlpprep.safety import TEMPORARIES, make_parents, make_temp_file, sign_output, write_atomic
+
+    make_parents(path)
+    fd, tmp = make_temp_file(path, keep_suffix=True)
+    os.close(fd)
+    try:
+        plot_rows(rows, type_, grid, str(tmp))
+        write_atomic(path, sign_output(tmp.read_bytes(), path.suffix))
+    finally:
+        TEMPORARIES.remove(tmp)
 
 
 def _clean(d: dict) -> dict:
