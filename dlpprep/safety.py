@@ -98,14 +98,29 @@ def make_temp_file(target: Path, keep_suffix: bool = False) -> tuple[int, Path]:
     """A registered temporary file beside ``target`` (``.NAME.XXXX.partial``, or with
     ``keep_suffix`` ``.NAME.XXXX.partial.EXT`` for writers that pick the format by extension)."""
     suffix = ".partial" + (target.suffix if keep_suffix else "")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    with _cannot_write(target):
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
     return fd, TEMPORARIES.add(Path(tmp), "file")
 
 
 def make_temp_dir(target: Path) -> Path:
     """A registered temporary folder beside ``target`` (``.NAME.XXXX.partial``)."""
-    tmp = tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+    with _cannot_write(target):
+        tmp = tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
     return TEMPORARIES.add(Path(tmp), "tree")
+
+
+@contextlib.contextmanager
+def _cannot_write(target: Path) -> Iterator[None]:
+    """An OSError while creating an output's temporary or folders as one line."""
+    try:
+        yield
+    except OSError as e:
+        raise OutputError(
+            f"cannot write {target}: {e.strerror or e}",
+            field="output",
+            fix="choose a folder you can write to",
+        ) from None
 
 
 def remove_made_tree(path: Path) -> None:
@@ -123,7 +138,8 @@ def make_parents(path: Path) -> None:
         missing.append(p)
         p = p.parent
     for d in reversed(missing):
-        d.mkdir()
+        with _cannot_write(path):
+            d.mkdir()
         TEMPORARIES.add(d, "dir")
 
 
@@ -212,6 +228,17 @@ def _check_parent(p: Path, field: str) -> None:
             field=field,
             fix="choose a folder you can write to",
         )
+    try:  # a read-only file system or /proc say yes to access(); a probe file tells the truth
+        fd, probe = tempfile.mkstemp(prefix=".dlpprep-probe.", suffix=".partial", dir=anc)
+        os.close(fd)
+        TEMPORARIES.add(Path(probe), "file")
+        TEMPORARIES.remove(Path(probe))
+    except OSError as e:
+        raise OutputError(
+            f"cannot write in {anc}: {e.strerror or e}",
+            field=field,
+            fix="choose a folder you can write to",
+        ) from None
 
 
 def _check_existing(p: Path, kind: OutputKind, field: str) -> None:

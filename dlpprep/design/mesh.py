@@ -62,11 +62,19 @@ def load_trimesh(path: Path, units: str = "mm", scale: float = 1.0, field_: str 
             fix="use STL, OBJ or PLY",
         )
     try:
-        loaded = trimesh.load(str(path), force="mesh", process=True)
+        loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as e:  # trimesh raises many kinds on malformed files
         raise JobError(f"cannot read mesh {path.name}: {e}", field=f"{field_}.path") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise JobError(f"mesh {path.name} has no triangles", field=f"{field_}.path")
+    bad = int((~np.isfinite(loaded.vertices).all(axis=1)).sum())
+    if bad:  # processing would drop them (and their triangles) without a word
+        raise JobError(
+            f"mesh {path.name} has {bad} vertices with NaN or infinite coordinates",
+            field=f"{field_}.path",
+            fix="repair or re-export the mesh",
+        )
+    loaded.process()  # what process=True at load does: merge duplicate vertices
     m = loaded
     factor = UNIT_MM[units] * scale
     if factor != 1.0:
