@@ -22,7 +22,7 @@ import click
 import numpy as np
 
 from dlpprep.errors import DlpprepError, JobError
-from dlpprep.safety import sign_output, write_atomic
+from dlpprep.safety import FiniteFloat, sign_output, write_atomic
 
 DEFAULT_MAX_TRIANGLES = 4_000_000  # about 200 MB of binary STL
 FORMATS = {".stl": "stl", ".glb": "glb", ".3mf": "3mf", ".ply": "ply", ".obj": "obj"}
@@ -195,7 +195,7 @@ def _claim_mesh_output(output: Path, spec, base: Path, job_file) -> Path:
 )
 @click.option(
     "--voxel-um",
-    type=click.FloatRange(min=1.0),
+    type=FiniteFloat(min=1.0, max=100_000),
     default=100.0,
     show_default=True,
     help="grid spacing of the preview (µm); the triangle count goes as 1/voxel²",

@@ -315,14 +315,14 @@ def carries_signature(p: Path) -> bool:
 
 
 def sign_png(data: bytes) -> bytes:
-    """A PNG with a ``tEXt`` chunk ``Software: dlpprep:generated`` after IHDR."""
+    """A PNG with a ``tEXt`` chunk ``Comment: dlpprep:generated`` after IHDR."""
     import struct
     import zlib
 
     if data[:8] != b"\x89PNG\r\n\x1a\n":
         return data
     end = 8 + 8 + struct.unpack(">I", data[8:12])[0] + 4  # signature, IHDR chunk
-    body = b"tEXt" + b"Software\0" + SIGNATURE
+    body = b"tEXt" + b"Comment\0" + SIGNATURE
     chunk = struct.pack(">I", len(body) - 4) + body + struct.pack(">I", zlib.crc32(body))
     return data[:end] + chunk + data[end:]
 

@@ -64,22 +64,23 @@ def parse_yaml(text: str, source: str, error: type[DlpprepError] = DlpprepError)
 
 def check_shape(data: Any, source: str, error: type[DlpprepError] = DlpprepError) -> None:
     """Refuse nesting deeper than MAX_DEPTH or more than MAX_NODES values (iteratively)."""
-    stack = [(data, 0)]
+    stack: list[tuple[Any, tuple[str, ...]]] = [(data, ())]
     nodes = 0
     while stack:
-        v, depth = stack.pop()
+        v, path = stack.pop()
         nodes += 1
-        if depth > MAX_DEPTH:
-            raise error(f"{source} is nested more than {MAX_DEPTH} levels deep")
+        if len(path) > MAX_DEPTH:
+            where = ".".join(path[:3]) + "…"
+            raise error(f"{source}: {where} is nested more than {MAX_DEPTH} levels deep")
         if nodes > MAX_NODES:
             raise error(
                 f"{source} holds more than {MAX_NODES:,} values",
                 fix="a job file needs a few dozen; remove repeated aliases",
             )
         if isinstance(v, dict):
-            stack.extend((x, depth + 1) for x in v.values())
+            stack.extend((x, (*path, str(k))) for k, x in v.items())
         elif isinstance(v, list):
-            stack.extend((x, depth + 1) for x in v)
+            stack.extend((x, (*path, str(i))) for i, x in enumerate(v))
 
 
 def read_yaml(path: Path, what: str, error: type[DlpprepError] = DlpprepError) -> Any:

@@ -162,14 +162,14 @@ def png_size(data: bytes) -> tuple[int, int] | None:
 def check_frame_size(size: tuple[int, int], name: str, limit: tuple[int, int] | None) -> None:
     """Refuse a layer image larger than ``limit`` (the archive's resolution) or the hard cap."""
     w, h = size
+    if limit is not None and (w > limit[0] or h > limit[1]):
+        raise ArchiveError(
+            f"layer {name} is {w} × {h} px, larger than the archive's {limit[0]} × {limit[1]} px"
+        )
     if w <= 0 or h <= 0 or max(w, h) > MAX_SIDE_PX or w * h > MAX_FRAME_PX:
         raise ArchiveError(
             f"layer {name} declares a {w} × {h} px image, outside 1 … {MAX_SIDE_PX} px a side "
             f"and {MAX_FRAME_PX:,} px a frame"
-        )
-    if limit is not None and (w > limit[0] or h > limit[1]):
-        raise ArchiveError(
-            f"layer {name} is {w} × {h} px, larger than the archive's {limit[0]} × {limit[1]} px"
         )
 
 
