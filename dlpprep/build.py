@@ -41,6 +41,7 @@ from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_re
 from dlpprep.safety import (
     check_frame,
     check_layer_count,
+    processes_that_fit,
     safe_file_stem,
     signals_blocked,
     worker_signals,
@@ -351,7 +352,8 @@ def build(
     t0 = time.perf_counter()
     setup, pr = job.setup, job.printer
     n = setup.layer_count
-    jobs = jobs or job.spec.slicing.jobs or os.cpu_count() or 1
+    asked = jobs or job.spec.slicing.jobs
+    jobs = asked or processes_that_fit(pr.resolution, os.cpu_count() or 1)
     step = _thumb_step(pr)
     meta = ArchiveMeta(
         name=job.spec.name,
@@ -366,7 +368,7 @@ def build(
     voxel = px * py * setup.layer_mm
     records: list[LayerRecord] = []
     height_map: np.ndarray | None = None
-    check_frame(pr.resolution, "--jobs", processes=min(jobs, max(1, n)))
+    check_frame(pr.resolution, "--jobs", processes=min(jobs, max(1, n)))  # before allocating
     writer = WRITERS[job.format](job.output, meta)
     layers = render_layers(setup, jobs, step)
     try:

@@ -13,7 +13,7 @@ import click
 
 from dlpprep import __version__
 from dlpprep.errors import DlpprepError
-from dlpprep.safety import TEMPORARIES, Interrupted, install_signal_handlers
+from dlpprep.safety import TEMPORARIES, Interrupted, ignore_signals, install_signal_handlers
 
 # command name → (module, attribute); a module is imported only when its command runs (or for
 # --help), so `dlpprep build` does not pay for scipy.ndimage, matplotlib or pyserial
@@ -61,18 +61,21 @@ class _Group(click.Group):
         try:
             return super().invoke(ctx)
         except DlpprepError as e:
-            TEMPORARIES.cleanup()
-            click.echo(f"error: {e}", err=True)
-            sys.exit(e.exit_code)
+            _end(e.exit_code, f"error: {e}")
         except KeyboardInterrupt as e:
-            TEMPORARIES.cleanup()
             name = e.name if isinstance(e, Interrupted) else "SIGINT"
-            click.echo(f"interrupted by {name}; temporary files removed", err=True)
-            sys.exit(e.exit_code if isinstance(e, Interrupted) else 130)
+            code = e.exit_code if isinstance(e, Interrupted) else 130
+            _end(code, f"interrupted by {name}; temporary files removed")
         except RecursionError:
-            TEMPORARIES.cleanup()
-            click.echo("error: input nested too deeply (simplify the file)", err=True)
-            sys.exit(2)
+            _end(2, "error: input nested too deeply (simplify the file)")
+
+
+def _end(code: int, line: str) -> None:
+    """Remove this run's temporaries (no signal may interrupt that), print one line, exit."""
+    ignore_signals()
+    TEMPORARIES.cleanup()
+    click.echo(line, err=True)
+    sys.exit(code)
 
 
 def _help_for(e: click.ClickException) -> str:

@@ -407,15 +407,22 @@ class Interrupted(KeyboardInterrupt):
 
 
 def _raise_interrupted(signum: int, _frame) -> None:
-    for s in EXIT_CODES:  # a second signal must not interrupt the cleanup
-        signal.signal(s, signal.SIG_IGN)
+    ignore_signals()  # a second signal must not interrupt the cleanup
     raise Interrupted(signum)
 
 
 def install_signal_handlers() -> None:
     """SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the main thread."""
-    for s in EXIT_CODES:
-        signal.signal(s, _raise_interrupted)
+    with contextlib.suppress(ValueError):  # not the main thread: leave signals alone
+        for s in EXIT_CODES:
+            signal.signal(s, _raise_interrupted)
+
+
+def ignore_signals() -> None:
+    """Ignore SIGINT, SIGTERM and SIGHUP from now on (while cleaning up and exiting)."""
+    with contextlib.suppress(ValueError):
+        for s in EXIT_CODES:
+            signal.signal(s, signal.SIG_IGN)
 
 
 @contextlib.contextmanager
@@ -442,8 +449,10 @@ MAX_SIDE_PX = 65535  # PNG allows more; no printer or archive header here needs 
 MAX_FRAME_PX = 200_000_000  # hard cap on one layer image (a 16K × 12K projector)
 MAX_LAYERS = 200_000
 # bytes one rendering process holds per frame pixel (masks, float32 coordinates and fields,
-# anti-aliasing temporaries); measured peak RSS over frame size, see docs/safety.md
-WORK_BYTES_PER_PX = 48
+# anti-aliasing and skin distance-transform temporaries): measured peak RSS growth per pixel of
+# a full-HD layer was 6 (none), 16 (supersample), 25 (gradient), 112 (gradient + skin); see
+# docs/safety.md
+WORK_BYTES_PER_PX = 128
 
 
 def available_memory_bytes() -> int | None:
@@ -480,6 +489,15 @@ def check_frame(resolution: tuple[int, int], field: str, processes: int = 1) -> 
             field=field if processes == 1 else "--jobs",
             fix="use fewer worker processes (--jobs)" if processes > 1 else "a smaller projector",
         )
+
+
+def processes_that_fit(resolution: tuple[int, int], wanted: int) -> int:
+    """At most ``wanted`` rendering processes, fewer if their frames would not fit in memory."""
+    per = resolution[0] * resolution[1] * WORK_BYTES_PER_PX
+    avail = available_memory_bytes()
+    if avail is None or per <= 0:
+        return wanted
+    return max(1, min(wanted, avail // per))
 
 
 def check_layer_count(layers: int, field: str = "layer_um") -> None:

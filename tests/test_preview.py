@@ -65,15 +65,14 @@ def test_preview_other_formats_load_back(tmp_path, write_job, suffix):
 
 
 def test_preview_refuses_above_the_limit_unless_forced(tmp_path, write_job):
-    out = tmp_path / "big.stl"
-    out.write_bytes(b"old")
+    out = tmp_path / "big.stl"  # (an existing file dlpprep did not write would be refused)
     job = write_job(_job())
     proc = run_cli("preview", job, "-o", out, "--voxel-um", "100", "--max-triangles", "1000")
     assert proc.returncode == 2
     err = proc.stderr.strip().splitlines()
     assert "expected about" in err[0]
     assert err[-1].startswith("error: --voxel-um:") and "--force" in err[-1]
-    assert out.read_bytes() == b"old"  # nothing written
+    assert not out.exists()  # nothing written
     run_cli(
         "preview",
         job,
