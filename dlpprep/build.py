@@ -39,6 +39,7 @@ from dlpprep.placement import orientation_matrix, place
 from dlpprep.plate import plate_setup, uses_plate
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
 from dlpprep.safety import (
+    OutputError,
     check_frame,
     check_layer_count,
     processes_that_fit,
@@ -392,9 +393,15 @@ def build(
             records=records,
         )
         path = writer.finish(totals)
-    except BaseException:
+    except BaseException as e:
         layers.close()  # stop the workers before the temporary goes
         writer.abort()
+        if isinstance(e, OSError):  # disk full, folder removed, quota: one line, no traceback
+            raise OutputError(
+                f"writing {job.output} failed: {e.strerror or e}",
+                field="output.path",
+                fix="free space or choose another folder",
+            ) from None
         raise
     finally:
         layers.close()

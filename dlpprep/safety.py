@@ -156,12 +156,12 @@ def write_atomic(target: Path, data: bytes) -> Path:
     make_parents(target)
     fd, tmp = make_temp_file(target)
     try:
-        with os.fdopen(fd, "wb") as f:
+        with _cannot_write(target), os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, target)
     finally:
         TEMPORARIES.remove(tmp)  # gone after the rename; removed if anything failed
     keep_output(target)
@@ -387,7 +387,11 @@ def safe_file_stem(name: str) -> str:
 
 # ------------------------------------------------------------------------------ signals
 
-EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
+EXIT_CODES = {
+    getattr(signal, name): code
+    for name, code in (("SIGINT", 130), ("SIGTERM", 143), ("SIGHUP", 129))
+    if hasattr(signal, name)  # no SIGHUP on Windows
+}
 
 
 class Interrupted(KeyboardInterrupt):
@@ -428,6 +432,9 @@ def ignore_signals() -> None:
 @contextlib.contextmanager
 def signals_blocked() -> Iterator[None]:
     """Hold SIGINT/SIGTERM/SIGHUP while forking workers (they start with them blocked)."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        yield
+        return
     old = signal.pthread_sigmask(signal.SIG_BLOCK, set(EXIT_CODES))
     try:
         yield
@@ -437,10 +444,10 @@ def signals_blocked() -> Iterator[None]:
 
 def worker_signals() -> None:
     """In a worker: ignore SIGINT (the parent decides), die quietly on SIGTERM/SIGHUP."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGHUP, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, set(EXIT_CODES))
+    for s in EXIT_CODES:
+        signal.signal(s, signal.SIG_IGN if s == signal.SIGINT else signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, set(EXIT_CODES))
 
 
 # ------------------------------------------------------------------------------ memory

@@ -575,6 +575,7 @@ CASES = [
     ),
     # --- archives: damaged members, headers, frames
     Case("not-a-zip", (*I_, "keep.txt"), ("keep.txt", "not a zip")),
+    Case("archive-is-device", (*I_, "/dev/null"), ("/dev/null", "not a regular file")),
     Case("crc-corrupt", (*I_, "c.zip"), ("1.png", "damaged", "CRC"), None, _arc("c.zip", crc=True)),
     Case(
         "png-huge-frame",
@@ -962,3 +963,48 @@ def test_header_fuzz_helper_really_edits(archives, tmp_path):
     with zipfile.ZipFile(dst) as z:
         assert b";layerHeight:0.125" in z.read("run.gcode")
     assert io.BytesIO is not None
+
+
+def test_disk_full_mid_build_is_one_line_and_leaves_nothing(sandbox: Path, monkeypatch):
+    """ENOSPC while writing layers: exit 2 naming output.path; the temporary and the folders
+    made for the output are gone."""
+    import errno
+
+    from dlpprep.export.chitubox import ChituboxZipWriter
+
+    real = ChituboxZipWriter.add_layer
+
+    def add_layer(self, index, png):
+        if index == 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, index, png)
+
+    monkeypatch.setattr(ChituboxZipWriter, "add_layer", add_layer)
+    (sandbox / "job.yaml").write_text(yaml.safe_dump(J()))
+    before = snapshot(sandbox)
+    code, text = run_inproc(*B, "-o", "new/deeper/x.zip")
+    expect_one_line_error(code, text, ("output.path", "No space left on device"))
+    assert snapshot(sandbox) == before
+
+
+def test_writers_claim_their_output_too(sandbox: Path):
+    """Library callers get the same guard as the CLI: a writer refuses a foreign file."""
+    from dlpprep.export import WRITERS, ArchiveMeta
+    from dlpprep.exposure import ExposurePlan
+    from dlpprep.profiles import load_printer
+
+    meta = ArchiveMeta("x", load_printer("generic-dlp-1080p"), 0.05, 1, ExposurePlan(8, 0, 8))
+    before = snapshot(sandbox)
+    for fmt, target in (("zip", "foreign.zip"), ("sl1", "keep.txt"), ("png", "sub")):
+        with pytest.raises(DlpprepError, match="dlpprep did not write|not written by dlpprep"):
+            WRITERS[fmt](sandbox / target, meta)
+    assert snapshot(sandbox) == before
+
+
+def test_yaml_merge_keys_may_be_overridden_but_own_keys_not_repeated():
+    from dlpprep.yamlfile import parse_yaml
+
+    doc = parse_yaml("a: &a {x: 1, y: 2}\nb:\n  <<: *a\n  y: 3\n", "t")
+    assert doc["b"] == {"x": 1, "y": 3}
+    with pytest.raises(DlpprepError, match="'z' is given twice"):
+        parse_yaml("b: {<<: {x: 1}, z: 1, z: 2}\n", "t")

@@ -18,7 +18,7 @@ from typing import Any
 from dlpprep import __version__
 from dlpprep.exposure import ExposurePlan
 from dlpprep.profiles import PrinterProfile
-from dlpprep.safety import TEMPORARIES, keep_output, make_parents, make_temp_file
+from dlpprep.safety import TEMPORARIES, claim_output, keep_output, make_parents, make_temp_file
 
 FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -159,7 +159,7 @@ class ArchiveWriter:
     suffix: str = ""
 
     def __init__(self, path: Path, meta: ArchiveMeta):
-        self.path = Path(path)
+        self.path = claim_output(path, "archive", field="output.path")  # never a foreign file
         self.meta = meta
         self._atomic = AtomicFile(self.path)
         self.zip = DeterministicZip(self._atomic.file)

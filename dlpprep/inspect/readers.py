@@ -250,6 +250,8 @@ def open_archive(path: str | Path) -> Archive:
             set(files),
             lambda n: read_file(p / n, MAX_MEMBER_BYTES),
         )
+    if not p.is_file():
+        raise ArchiveError(f"{p} is not a regular file", fix="give a zip, SL1 or PNG folder")
     if not zipfile.is_zipfile(p):
         raise ArchiveError(
             f"{p} is not a zip archive or a PNG folder",
