@@ -7,6 +7,7 @@ setup is inherited once, each layer comes back as its PNG bytes and a tiny top-v
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import math
@@ -311,9 +312,11 @@ def render_layers(setup: SliceSetup, jobs: int = 1, step: int = 8) -> Iterator[R
             yield _render(k)
         return
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    with signals_blocked():  # workers start with signals held, then ignore SIGINT
-        pool = ctx.Pool(jobs, initializer=_init_pool_worker, initargs=(setup, step))
-    with pool:  # leaving it (done, error, signal, generator closed) terminates the workers
+    with contextlib.ExitStack() as stack:  # leaving it (done, error, signal) ends the workers
+        with signals_blocked():  # workers start with signals held, then ignore SIGINT
+            pool = stack.enter_context(
+                ctx.Pool(jobs, initializer=_init_pool_worker, initargs=(setup, step))
+            )
         chunk = max(1, min(8, n // (jobs * 8)))
         if setup.skin_mm > 0:  # consecutive layers share their neighbours' distance transforms
             chunk = max(chunk, min(32, n // (jobs * 4)))
