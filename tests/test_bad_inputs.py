@@ -1001,6 +1001,16 @@ def test_writers_claim_their_output_too(sandbox: Path):
     assert snapshot(sandbox) == before
 
 
+@pytest.mark.parametrize("value", ["soon", "-5", "1e9", "99999999999999999999"])
+def test_malformed_source_date_epoch_is_an_error(sandbox: Path, monkeypatch, value):
+    (sandbox / "job.yaml").write_text(yaml.safe_dump(J()))
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", value)
+    before = snapshot(sandbox)
+    code, text = run_inproc(*B, "-o", "x.zip")
+    expect_one_line_error(code, text, ("SOURCE_DATE_EPOCH",))
+    assert snapshot(sandbox) == before
+
+
 def test_yaml_merge_keys_may_be_overridden_but_own_keys_not_repeated():
     from dlpprep.yamlfile import parse_yaml
 

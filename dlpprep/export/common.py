@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from dlpprep import __version__
+from dlpprep.errors import DlpprepError
 from dlpprep.exposure import ExposurePlan
 from dlpprep.profiles import PrinterProfile
 from dlpprep.safety import TEMPORARIES, claim_output, keep_output, make_parents, make_temp_file
@@ -23,15 +24,26 @@ from dlpprep.safety import TEMPORARIES, claim_output, keep_output, make_parents,
 FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
+MAX_EPOCH = 4354819199  # 2107-12-31 23:59:59 UTC, the last time a zip entry can hold
+
+
 def source_date_epoch() -> int | None:
-    """``SOURCE_DATE_EPOCH`` (reproducible-builds convention) as an int, if set and valid."""
+    """``SOURCE_DATE_EPOCH`` (reproducible-builds convention) as an int, if set; a malformed
+    value is an error, as the convention asks (not silently the clock)."""
     v = os.environ.get("SOURCE_DATE_EPOCH")
     if v is None or not v.strip():
         return None
     try:
-        return int(v)
+        epoch = int(v)
     except ValueError:
-        return None
+        epoch = -1
+    if not 0 <= epoch <= MAX_EPOCH:
+        raise DlpprepError(
+            f"{v!r} is not a time in seconds since 1970 up to {MAX_EPOCH}",
+            field="SOURCE_DATE_EPOCH",
+            fix="unset it or give an integer",
+        )
+    return epoch
 
 
 def zip_time() -> tuple[int, int, int, int, int, int]:
@@ -85,8 +97,8 @@ class DeterministicZip:
     """A zip file whose bytes depend only on the entries written (fixed times and attributes)."""
 
     def __init__(self, fileobj: Any):
-        self._zf = zipfile.ZipFile(fileobj, "w", allowZip64=True)
         self._time = zip_time()
+        self._zf = zipfile.ZipFile(fileobj, "w", allowZip64=True)
 
     def add(self, name: str, data: bytes, compress: bool = False) -> None:
         info = zipfile.ZipInfo(name, date_time=self._time)
@@ -160,6 +172,7 @@ class ArchiveWriter:
 
     def __init__(self, path: Path, meta: ArchiveMeta):
         self.path = claim_output(path, "archive", field="output.path")  # never a foreign file
+        source_date_epoch()  # a malformed value stops before any file is made
         self.meta = meta
         self._atomic = AtomicFile(self.path)
         self.zip = DeterministicZip(self._atomic.file)
