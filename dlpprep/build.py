@@ -187,6 +187,14 @@ def output_target(spec, base_dir: Path, printer, output, fmt) -> tuple[Path, str
     else:
         out, where = None, "name"
     fmt = format_for_path(out, fmt or spec.output.format, printer.archive_format, where)
+    if out is not None and fmt != "png":
+        raw = str(output if output is not None else spec.output.path)
+        if raw.endswith(("/", os.sep)) or out.name in ("", ".", "..") or out.is_dir():
+            raise JobError(
+                f"{raw or repr(raw)} names a folder, not a {fmt} file",
+                field=where,
+                fix=f"give a file name such as part{WRITERS[fmt].suffix}",
+            )
     if out is None:
         return Path.cwd() / (safe_file_stem(spec.name) + WRITERS[fmt].suffix), fmt
     return with_suffix_for(out, fmt), fmt

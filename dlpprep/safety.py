@@ -202,7 +202,7 @@ def _refuse_inputs(p: Path, kind: OutputKind, inputs, field: str) -> None:
         if i is None:
             continue
         ri = os.path.realpath(Path(i).expanduser())
-        if ri == real:
+        if ri == real or _same_file(p, Path(ri)):  # hard links too
             raise OutputError(
                 f"{p} is an input of this command", field=field, fix="choose another output path"
             )
@@ -212,6 +212,13 @@ def _refuse_inputs(p: Path, kind: OutputKind, inputs, field: str) -> None:
                 field=field,
                 fix="choose another output folder",
             )
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def _check_parent(p: Path, field: str) -> None:

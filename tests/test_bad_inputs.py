@@ -493,7 +493,7 @@ CASES = [
     Case(
         "output-folder-for-zip",
         (*B, "-o", "sub.zip"),
-        ("--output", "is a folder"),
+        ("--output", "names a folder"),
         J(),
         _mkdir("sub.zip"),
     ),
@@ -574,6 +574,17 @@ CASES = [
         ("--plot", "not written by dlpprep"),
     ),
     # --- archives: damaged members, headers, frames
+    Case("output-empty", (*B, "-o", ""), ("--output", "names a folder"), J()),
+    Case("output-root", (*B, "-o", "/"), ("--output", "names a folder"), J()),
+    Case("output-trailing-slash", (*B, "-o", "newdir/"), ("--output", "names a folder"), J()),
+    Case(
+        "output-hard-link-to-job",
+        ("build", "job.zip", "-q", "-o", "h.zip"),
+        ("--output", "is an input"),
+        None,
+        lambda d: (_write("job.zip", yaml.safe_dump(J()))(d), os.link(d / "job.zip", d / "h.zip")),
+    ),
+    Case("report-empty-path", (*I_, "a.zip", "--report", ""), ("--report",)),
     Case("not-a-zip", (*I_, "keep.txt"), ("keep.txt", "not a zip")),
     Case("archive-is-device", (*I_, "/dev/null"), ("/dev/null", "not a regular file")),
     Case("crc-corrupt", (*I_, "c.zip"), ("1.png", "damaged", "CRC"), None, _arc("c.zip", crc=True)),
@@ -867,8 +878,8 @@ def test_signal_mid_build_removes_temporaries(tmp_path: Path, sig, code, jobs, f
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == code, stderr
     assert "Traceback" not in stderr + stdout
-    assert stderr.strip().splitlines()[-1].startswith("interrupted by " + sig.name)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt", "slow.yaml"]
+    assert stderr.strip().splitlines()[-1].startswith("interrupted by " + sig.name), stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt", "slow.yaml"], stderr
     time.sleep(0.2)
     assert _procs_with(str(job)) == [], "workers outlived the build"
 

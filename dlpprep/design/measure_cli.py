@@ -59,7 +59,7 @@ def measure(type_, grid, c_min, c_max, steps, slab, no_spheres, plot_path, as_js
     """Measure porosity, [111] pore and strut, inscribed spheres and surface area over C."""
     from dlpprep.design.measure import default_levels, measure_level, residuals
 
-    if plot_path:  # checked before the sweep: never onto a file dlpprep did not write
+    if plot_path is not None:  # checked before the sweep: never onto a file dlpprep did not write
         plot_path = claim_output(plot_path, "file", field="--plot")
     cal = ARCHITECTURES[type_]
     levels = default_levels(type_, c_min, c_max, steps)

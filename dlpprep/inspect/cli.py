@@ -123,13 +123,18 @@ def _claim_outputs(archive, preview, report, resin, printer):
     from dlpprep.safety import claim_output
 
     inputs = [archive] + [p for p in (resin, printer) if p and p.endswith((".yaml", ".yml"))]
-    if preview and report and Path(preview).resolve() == Path(report).resolve():
+    if (
+        preview is not None
+        and report is not None
+        and Path(preview).resolve() == Path(report).resolve()
+    ):
         raise DlpprepError(
             f"{report} is also the --preview file", field="--report", fix="give two paths"
         )
     out = []
     for path, field in ((preview, "--preview"), (report, "--report")):
-        out.append(claim_output(path, "file", inputs=inputs, field=field) if path else None)
+        claimed = None if path is None else claim_output(path, "file", inputs=inputs, field=field)
+        out.append(claimed)
         inputs.append(out[-1])
     return out
 
