@@ -796,19 +796,22 @@ def test_own_archive_is_replaced_and_extension_derived(sandbox: Path):
 
 
 def test_inflate_is_bounded_by_the_declared_frame():
-    """A 1000 × 1000 PNG whose stream inflates to 200 MB decodes within a few frames."""
+    """A 1000 × 1000 PNG whose stream inflates to 200 MB is refused within a few frames of
+    memory; the same frame honestly encoded decodes."""
     from dlpprep.inspect.readers import decode_layer
 
     bomb = _png(1000, 1000, b"\0" * 200_000_000)
     assert len(bomb) < 300_000
     tracemalloc.start()
     try:
-        img = decode_layer(bomb, "bomb.png", (1000, 1000))
+        with pytest.raises(DlpprepError, match="inflates beyond its declared 1000 × 1000"):
+            decode_layer(bomb, "bomb.png", (1000, 1000))
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert img.shape == (1000, 1000)
     assert peak < 10 * 1000 * 1001, peak  # a few frames, not 200 MB
+    img = decode_layer(_png(1000, 1000, b"\0" * 1000 * 1001), "ok.png", (1000, 1000))
+    assert img.shape == (1000, 1000) and not img.any()
 
 
 def test_frame_larger_than_header_refused_before_decoding():

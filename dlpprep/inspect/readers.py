@@ -195,6 +195,11 @@ def _fast_gray(data: bytes) -> np.ndarray | None:
         raw = _inflater().decompress(b"".join(idat), want + 1)
     except Exception:  # noqa: BLE001 - corrupt stream: let Pillow report it
         return None
+    if len(raw) > want:  # more pixels than the header declares: a crafted or broken image
+        raise ArchiveError(
+            f"a layer's image data inflates beyond its declared {w} × {h} px",
+            fix="the archive is damaged or crafted; re-slice it",
+        )
     if len(raw) != want:
         return None
     rows = np.frombuffer(raw, dtype=np.uint8).reshape(h, w + 1)
