@@ -868,7 +868,7 @@ def test_signal_mid_build_removes_temporaries(tmp_path: Path, sig, code, jobs, f
     deadline = time.monotonic() + 120
     mid_way = False
     while time.monotonic() < deadline and proc.poll() is None:
-        partial = [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
+        partial = list(tmp_path.glob(f".{out.name}.*.partial"))  # not the writability probe
         if partial:  # layers are being written: wait for some of them
             p = partial[0]
             size = p.stat().st_size if p.is_file() else len(list(p.iterdir()))
