@@ -586,6 +586,13 @@ CASES = [
     ),
     Case("report-empty-path", (*I_, "a.zip", "--report", ""), ("--report",)),
     Case("not-a-zip", (*I_, "keep.txt"), ("keep.txt", "not a zip")),
+    Case(
+        "png-chunk-crc",
+        (*I_, "p.zip"),
+        ("2.png", "IDAT", "CRC"),
+        None,
+        _arc("p.zip", lambda n, d: d[:60] + bytes([d[60] ^ 0xFF]) + d[61:] if n == "2.png" else d),
+    ),
     Case("archive-is-device", (*I_, "/dev/null"), ("/dev/null", "not a regular file")),
     Case("crc-corrupt", (*I_, "c.zip"), ("1.png", "damaged", "CRC"), None, _arc("c.zip", crc=True)),
     Case(
@@ -804,7 +811,9 @@ def test_inflate_is_bounded_by_the_declared_frame():
     assert len(bomb) < 300_000
     tracemalloc.start()
     try:
-        with pytest.raises(DlpprepError, match="inflates beyond its declared 1000 × 1000"):
+        with pytest.raises(
+            DlpprepError, match="bomb.png: the image data inflates beyond its declared 1000 × 1000"
+        ):
             decode_layer(bomb, "bomb.png", (1000, 1000))
         peak = tracemalloc.get_traced_memory()[1]
     finally:

@@ -14,6 +14,7 @@ import math
 import re
 import struct
 import zipfile
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -173,7 +174,7 @@ def check_frame_size(size: tuple[int, int], name: str, limit: tuple[int, int] | 
         )
 
 
-def _fast_gray(data: bytes) -> np.ndarray | None:
+def _fast_gray(data: bytes, name: str = "layer") -> np.ndarray | None:
     """Decode an 8-bit grey, non-interlaced PNG whose rows all use filter 0 (what dlpprep
     writes) with one inflate and no copy per row; None for anything else (Pillow decodes it)."""
     if data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR":
@@ -185,6 +186,13 @@ def _fast_gray(data: bytes) -> np.ndarray | None:
     while pos + 8 <= len(data):
         (length,) = struct.unpack(">I", data[pos : pos + 4])
         kind = data[pos + 4 : pos + 8]
+        if kind in (b"IHDR", b"IDAT"):  # the chunks used here must pass their CRC
+            body = data[pos + 4 : pos + 8 + length]
+            if data[pos + 8 + length : pos + 12 + length] != struct.pack(">I", zlib.crc32(body)):
+                raise ArchiveError(
+                    f"layer {name}: its PNG {kind.decode()} chunk fails its CRC",
+                    fix="the archive is damaged; re-slice or re-copy it",
+                )
         if kind == b"IDAT":
             idat.append(data[pos + 8 : pos + 8 + length])
         elif kind == b"IEND":
@@ -197,7 +205,7 @@ def _fast_gray(data: bytes) -> np.ndarray | None:
         return None
     if len(raw) > want:  # more pixels than the header declares: a crafted or broken image
         raise ArchiveError(
-            f"a layer's image data inflates beyond its declared {w} × {h} px",
+            f"layer {name}: the image data inflates beyond its declared {w} × {h} px",
             fix="the archive is damaged or crafted; re-slice it",
         )
     if len(raw) != want:
@@ -221,7 +229,7 @@ def decode_layer(
     size = png_size(data)
     if size is not None:
         check_frame_size(size, name, limit)
-        fast = _fast_gray(data)
+        fast = _fast_gray(data, name)
         if fast is not None:
             return fast
     try:
