@@ -16,6 +16,7 @@ from dlpprep.profiles import available, format_validation_error
 from dlpprep.yamlfile import check_shape, read_yaml
 
 MAX_SIZE_MM = 10_000.0  # no build volume is larger; also the bound on positions and origins
+MAX_PARTS = 1000  # parts on one plate, copies counted
 
 
 class _Strict(BaseModel):
@@ -249,7 +250,7 @@ class JobSpec(_Strict):
     printer_overrides: dict[str, Any] = Field(default_factory=dict)
     resin: str | None = Field(default=None, min_length=1, max_length=4096)
     object: ObjectSpec | None = None
-    parts: list[PartSpec] | None = Field(default=None, min_length=1)
+    parts: list[PartSpec] | None = Field(default=None, min_length=1, max_length=MAX_PARTS)
     scaffold: ScaffoldSpec | None = None
     orientation: Literal["vertical", "45", "90"] | Rotation = "vertical"
     position_mm: tuple[Coord, Coord] | None = None
@@ -266,6 +267,14 @@ class JobSpec(_Strict):
     @classmethod
     def _orientation_str(cls, v: Any) -> Any:
         return _orientation_value(v)
+
+    @field_validator("parts")
+    @classmethod
+    def _parts_bounded(cls, v: list[PartSpec] | None) -> list[PartSpec] | None:
+        copies = sum(p.copies for p in v or [])
+        if copies > MAX_PARTS:
+            raise ValueError(f"{copies} parts in all (copies counted); at most {MAX_PARTS}")
+        return v
 
     @field_validator("name")
     @classmethod

@@ -251,7 +251,7 @@ def format_validation_error(
             return f"{where}: unknown key (did you mean '{hint}'?)"
         return f"{where}: unknown key (remove it; docs/job-file.md lists the keys)"
     msg = err["msg"].removeprefix("Value error, ")
-    return f"{where}: {msg}"
+    return f"{where}: {msg}" if where else msg
 
 
 def _did_you_mean(word: str, choices: set[str] | list[str]) -> str | None:

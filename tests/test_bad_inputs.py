@@ -350,6 +350,15 @@ CASES = [
             ("printer_overrides.build.max_height_mm", 300),
         ),
     ),
+    Case(
+        "too-many-parts",
+        B,
+        ("parts", "at most 1000"),
+        J(
+            ("parts", [{"object": {"box": {"size_mm": [1, 1, 1]}}, "copies": 600}] * 2),
+            drop=("object", "scaffold"),
+        ),
+    ),
     # --- printer profile numbers (overrides) and the frame size
     Case(
         "pitch-nan",
