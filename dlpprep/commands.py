@@ -107,7 +107,7 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
     if antialias:
         spec.slicing.antialias = antialias
     job = resolve(spec, base, output, fmt)
-    claim_build_output(job, job_file, "--output" if output else "output.path")
+    claim_build_output(job, job_file, "--output" if output is not None else "output.path")
     pl = job.setup.placement
     size = pl.hi - pl.lo
     what = f"plate of {len(job.setup.parts)} parts" if spec.parts else "part"

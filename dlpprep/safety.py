@@ -13,11 +13,8 @@ import contextlib
 import math
 import os
 import re
-import shutil
 import signal
 import stat
-import tempfile
-import zipfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Literal
@@ -25,6 +22,8 @@ from typing import Literal
 import click
 
 from dlpprep.errors import DlpprepError
+
+# (shutil, tempfile and zipfile are imported where used: `dlpprep --help` starts faster)
 
 FOLDER_MARKER = ".dlpprep-folder"  # in every PNG folder dlpprep writes
 SIGNATURE = b"dlpprep:generated"  # embedded in the single files dlpprep writes
@@ -81,6 +80,8 @@ class Temporaries:
 
 
 def _remove(path: Path, kind: str) -> None:
+    import shutil
+
     with contextlib.suppress(OSError):
         if kind == "file":
             path.unlink(missing_ok=True)
@@ -97,6 +98,8 @@ atexit.register(TEMPORARIES.cleanup)
 def make_temp_file(target: Path, keep_suffix: bool = False) -> tuple[int, Path]:
     """A registered temporary file beside ``target`` (``.NAME.XXXX.partial``, or with
     ``keep_suffix`` ``.NAME.XXXX.partial.EXT`` for writers that pick the format by extension)."""
+    import tempfile
+
     suffix = ".partial" + (target.suffix if keep_suffix else "")
     with _cannot_write(target):
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
@@ -105,6 +108,8 @@ def make_temp_file(target: Path, keep_suffix: bool = False) -> tuple[int, Path]:
 
 def make_temp_dir(target: Path) -> Path:
     """A registered temporary folder beside ``target`` (``.NAME.XXXX.partial``)."""
+    import tempfile
+
     with _cannot_write(target):
         tmp = tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
     return TEMPORARIES.add(Path(tmp), "tree")
@@ -235,6 +240,8 @@ def _check_parent(p: Path, field: str) -> None:
             field=field,
             fix="choose a folder you can write to",
         )
+    import tempfile
+
     try:  # a read-only file system or /proc say yes to access(); a probe file tells the truth
         fd, probe = tempfile.mkstemp(prefix=".dlpprep-probe.", suffix=".partial", dir=anc)
         os.close(fd)
@@ -299,6 +306,8 @@ def folder_entries(p: Path) -> list[Path]:
 
 def is_dlpprep_archive(p: Path) -> bool:
     """A zip (ChiTuBox or SL1) that dlpprep wrote: it holds a ``dlpprep.json``."""
+    import zipfile
+
     try:
         with zipfile.ZipFile(p) as zf:
             return "dlpprep.json" in zf.namelist()
