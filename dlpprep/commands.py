@@ -79,7 +79,10 @@ def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
     help="archive format (default: output.format of the job, else the printer's)",
 )
 @click.option(
-    "-j", "--jobs", type=click.IntRange(1, 256), help="worker processes (default: number of cores)"
+    "-j",
+    "--jobs",
+    type=click.IntRange(1, 256),
+    help="worker processes (default: number of cores, fewer if memory is short)",
 )
 @click.option(
     "--antialias",
