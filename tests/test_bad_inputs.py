@@ -929,8 +929,11 @@ _KEYS = [
 ]  # fmt: skip
 
 
+_key = st.sampled_from(_KEYS) | st.text(min_size=1, max_size=6).filter(lambda k: "." not in k)
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.tuples(st.sampled_from(_KEYS), _values), min_size=1, max_size=4))
+@given(st.lists(st.tuples(_key, _values), min_size=1, max_size=4))
 def test_fuzz_job_values_give_a_job_or_a_one_line_error(tmp_path_factory, changes):
     """Random values (NaN, inf, huge, wrong types, nesting) at job keys: resolved, or a
     DlpprepError of one line; never another exception."""
