@@ -20,7 +20,14 @@ class DlpprepError(Exception):
         parts.append(message)
         if fix:
             parts.append(f" ({fix})")
-        super().__init__("".join(parts))
+        super().__init__(one_line("".join(parts)))
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other control characters escaped (errors are one line)."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 class DesignError(DlpprepError):

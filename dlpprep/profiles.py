@@ -241,17 +241,32 @@ def _keys_at(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
 def format_validation_error(
     e: ValidationError, prefix: str = "", model: type[BaseModel] | None = None
 ) -> str:
-    """First pydantic error as one line: ``field.path: message``, with a did-you-mean hint."""
-    err = e.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"])
+    """The most telling pydantic error as one line: ``field.path: message``, with a
+    did-you-mean hint. For a union (``orientation: vertical | {rx, ry, rz}``) that is the
+    error of the branch the input went deepest into, without pydantic's branch tags."""
+    errors = e.errors()
+    err = min(errors, key=lambda x: (x["type"] in ("model_type", "dict_type"), -len(x["loc"])))
+    path = _field_path(err["loc"])
+    loc = ".".join(str(p) if str(p).isprintable() else repr(str(p)) for p in path)
     where = f"{prefix}.{loc}" if prefix and loc else (prefix or loc)
     if err["type"] == "extra_forbidden":
-        hint = _did_you_mean(str(err["loc"][-1]), _keys_at(model, err["loc"])) if model else None
+        hint = _did_you_mean(str(path[-1]), _keys_at(model, path)) if model else None
         if hint:
             return f"{where}: unknown key (did you mean '{hint}'?)"
         return f"{where}: unknown key (remove it; docs/job-file.md lists the keys)"
     msg = err["msg"].removeprefix("Value error, ")
     return f"{where}: {msg}" if where else msg
+
+
+def _field_path(loc: tuple[Any, ...]) -> tuple[Any, ...]:
+    """``loc`` without pydantic's union-branch tags (``literal['a','b']``, ``Rotation``)."""
+    out = []
+    for i, p in enumerate(loc):
+        tag = isinstance(p, str) and ("[" in p or (p[:1].isupper() and p.isidentifier()))
+        if tag and (i < len(loc) - 1 or "[" in p):
+            continue
+        out.append(p)
+    return tuple(out)
 
 
 def _did_you_mean(word: str, choices: set[str] | list[str]) -> str | None:
