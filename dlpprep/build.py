@@ -25,14 +25,7 @@ from dlpprep.design.architecture import Design
 from dlpprep.design.grading import make_grade, solve_scaffold
 from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
 from dlpprep.errors import JobError
-from dlpprep.export import (
-    WRITERS,
-    ArchiveMeta,
-    ArchiveTotals,
-    LayerRecord,
-    format_for_path,
-    with_suffix_for,
-)
+from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord, output_target
 from dlpprep.export.png import encode_gray, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
@@ -44,7 +37,6 @@ from dlpprep.safety import (
     check_frame,
     check_layer_count,
     processes_that_fit,
-    safe_file_stem,
     signals_blocked,
     worker_signals,
 )
@@ -174,30 +166,6 @@ def _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt) 
     _refuse_subpixel_features(job)
     job.warnings += notes + _check(job)
     return job
-
-
-def output_target(spec, base_dir: Path, printer, output, fmt) -> tuple[Path, str]:
-    """Output path and format: ``-o``, else ``output.path`` (relative to the job's folder), else
-    the job name (made a safe file name) in the current folder; the format agrees with it."""
-    if output is not None:
-        out, where = Path(output), "--output"
-    elif spec.output.path:
-        out, where = Path(spec.output.path).expanduser(), "output.path"
-        out = out if out.is_absolute() else base_dir / out
-    else:
-        out, where = None, "name"
-    fmt = format_for_path(out, fmt or spec.output.format, printer.archive_format, where)
-    if out is not None and fmt != "png":
-        raw = str(output if output is not None else spec.output.path)
-        if raw.endswith(("/", os.sep)) or out.name in ("", ".", "..") or out.is_dir():
-            raise JobError(
-                f"{raw or repr(raw)} names a folder, not a {fmt} file",
-                field=where,
-                fix=f"give a file name such as part{WRITERS[fmt].suffix}",
-            )
-    if out is None:
-        return Path.cwd() / (safe_file_stem(spec.name) + WRITERS[fmt].suffix), fmt
-    return with_suffix_for(out, fmt), fmt
 
 
 def _refuse_subpixel_features(job: ResolvedJob) -> None:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import Any
 
 from dlpprep.errors import JobError
 from dlpprep.export.chitubox import ChituboxZipWriter
 from dlpprep.export.common import ArchiveMeta, ArchiveTotals, ArchiveWriter, LayerRecord
 from dlpprep.export.folder import PngFolderWriter
+from dlpprep.safety import safe_file_stem
 
 WRITERS: dict[str, type[ArchiveWriter]] = {
     "zip": ChituboxZipWriter,
@@ -65,6 +68,32 @@ def with_suffix_for(path: Path, fmt: str) -> Path:
     return path.with_name(path.name + suffix) if suffix and not path.suffix else path
 
 
+def output_target(
+    spec: Any, base_dir: Path, printer: Any, output: str | Path | None, fmt: str | None
+) -> tuple[Path, str]:
+    """Output path and format: ``-o``, else ``output.path`` (relative to the job's folder), else
+    the job name (made a safe file name) in the current folder; the format agrees with it."""
+    if output is not None:
+        out, where = Path(output), "--output"
+    elif spec.output.path:
+        out, where = Path(spec.output.path).expanduser(), "output.path"
+        out = out if out.is_absolute() else base_dir / out
+    else:
+        out, where = None, "name"
+    fmt = format_for_path(out, fmt or spec.output.format, printer.archive_format, where)
+    if out is not None and fmt != "png":
+        raw = str(output if output is not None else spec.output.path)
+        if raw.endswith(("/", os.sep)) or out.name in ("", ".", "..") or out.is_dir():
+            raise JobError(
+                f"{raw or repr(raw)} names a folder, not a {fmt} file",
+                field=where,
+                fix=f"give a file name such as part{WRITERS[fmt].suffix}",
+            )
+    if out is None:
+        return Path.cwd() / (safe_file_stem(spec.name) + WRITERS[fmt].suffix), fmt
+    return with_suffix_for(out, fmt), fmt
+
+
 def _choices() -> str:
     return "choose one of " + ", ".join(sorted(WRITERS))
 
@@ -78,5 +107,6 @@ __all__ = [
     "LayerRecord",
     "format_for_path",
     "output_kind",
+    "output_target",
     "with_suffix_for",
 ]
