@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import difflib
 import os
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -258,15 +259,28 @@ def format_validation_error(
     return f"{where}: {msg}" if where else msg
 
 
+_TAG = re.compile(r"[a-z][a-z-]*\[.*\]")  # pydantic's union tags: literal['a','b'], …
+
+
 def _field_path(loc: tuple[Any, ...]) -> tuple[Any, ...]:
-    """``loc`` without pydantic's union-branch tags (``literal['a','b']``, ``Rotation``)."""
-    out = []
-    for i, p in enumerate(loc):
-        tag = isinstance(p, str) and ("[" in p or (p[:1].isupper() and p.isidentifier()))
-        if tag and (i < len(loc) - 1 or "[" in p):
-            continue
-        out.append(p)
+    """``loc`` without pydantic's union-branch tags (``literal['a','b']``, ``Rotation``); the
+    last part is always kept (it may be a user's key)."""
+    models = {c.__name__ for c in _subclasses(BaseModel)}
+    out = [
+        p
+        for i, p in enumerate(loc)
+        if i == len(loc) - 1 or not (isinstance(p, str) and (p in models or _TAG.fullmatch(p)))
+    ]
+    if out and isinstance(out[-1], str) and _TAG.fullmatch(out[-1]) and len(out) > 1:
+        out.pop()  # a union branch's own error: name the field
     return tuple(out)
+
+
+def _subclasses(cls: type) -> list[type]:
+    out = []
+    for c in cls.__subclasses__():
+        out += [c, *_subclasses(c)]
+    return out
 
 
 def _did_you_mean(word: str, choices: set[str] | list[str]) -> str | None:
