@@ -473,8 +473,8 @@ MAX_FRAME_PX = 200_000_000  # hard cap on one layer image (a 16K × 12K projecto
 MAX_LAYERS = 200_000
 # bytes one rendering process holds per frame pixel (masks, float32 coordinates and fields,
 # anti-aliasing and skin distance-transform temporaries): measured peak RSS growth per pixel of
-# a full-HD layer was 6 (none), 16 (supersample), 25 (gradient), 112 (gradient + skin); see
-# docs/safety.md
+# a full-HD layer was 5 (none), 14 (supersample), 24 (gradient), 111 (gradient + skin) B/px by
+# benchmarks/bench_safety.py
 WORK_BYTES_PER_PX = 128
 
 
