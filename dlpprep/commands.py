@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from pathlib import Path
 
 import click
 import yaml
@@ -13,6 +14,7 @@ from rich.table import Table
 from dlpprep.console import counted_bar, err_console, out_console
 from dlpprep.design import LATTICES, design_scaffold
 from dlpprep.errors import DlpprepError
+from dlpprep.safety import FiniteFloat
 
 
 def _human_bytes(n: float) -> str:
@@ -24,9 +26,11 @@ def _human_bytes(n: float) -> str:
 
 
 @click.command()
-@click.option("--pore-um", type=float, help="pore size along [111], µm")
-@click.option("--strut-um", type=float, help="strut size along [111], µm")
-@click.option("--porosity", type=float, help="void volume fraction, 0..1")
+@click.option("--pore-um", type=FiniteFloat(min=1, max=100_000), help="pore size along [111], µm")
+@click.option("--strut-um", type=FiniteFloat(min=1, max=100_000), help="strut size along [111], µm")
+@click.option(
+    "--porosity", type=FiniteFloat(min=0, min_open=True, max=1), help="void volume fraction, 0..1"
+)
 @click.option(
     "--type",
     "type_",
@@ -75,7 +79,10 @@ def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
     help="archive format (default: output.format of the job, else the printer's)",
 )
 @click.option(
-    "-j", "--jobs", type=click.IntRange(1, 256), help="worker processes (default: number of cores)"
+    "-j",
+    "--jobs",
+    type=click.IntRange(1, 256),
+    help="worker processes (default: number of cores, fewer if memory is short)",
 )
 @click.option(
     "--antialias",
@@ -111,6 +118,7 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, compensate, qui
     if compensate:
         spec.exposure.compensate = list(compensate)
     job = resolve(spec, base, output, fmt)
+    claim_build_output(job, job_file, "--output" if output is not None else "output.path")
     pl = job.setup.placement
     size = pl.hi - pl.lo
     what = f"plate of {len(job.setup.parts)} parts" if spec.parts else "part"
@@ -159,6 +167,16 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, compensate, qui
 
         for line in compensation_lines(job, result.path):
             err_console.print(line)
+
+
+def claim_build_output(job, job_file: str | Path, field: str) -> None:
+    """Refuse, before slicing, an output that is an input or something dlpprep did not write."""
+    from dlpprep.export import output_kind
+    from dlpprep.job import job_inputs
+    from dlpprep.safety import claim_output
+
+    inputs = job_inputs(job.spec, job.base_dir, job_file)
+    job.output = claim_output(job.output, output_kind(job.format), inputs=inputs, field=field)
 
 
 # read-back checks cost ~15 ms per full-HD layer (decode + labelling), several times the
