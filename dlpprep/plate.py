@@ -26,12 +26,19 @@ from dlpprep.design import design_scaffold
 from dlpprep.design.architecture import Design
 from dlpprep.errors import PlacementError
 from dlpprep.exposure import ExposurePlan
-from dlpprep.islands import Island, classify_layer, prune_layer, summary_lines
+from dlpprep.islands import (
+    SPECK_PX,
+    Island,
+    classify_layer,
+    prune_layer,
+    summary_lines,
+    unsupported,
+)
 from dlpprep.packing import Footprint, pack
 from dlpprep.placement import Placement, orientation_matrix, place
 from dlpprep.profiles import PrinterProfile
-from dlpprep.slicer import Slicer, SliceSetup, frame_image
-from dlpprep.supports import SupportParams, Supports, plan_supports
+from dlpprep.slicer import ImplicitShape, Slicer, SliceSetup, frame_image
+from dlpprep.supports import SupportParams, Supports, plan_supports, stub_tip
 
 Rect = tuple[int, int, int, int]  # (row0, row1, col0, col1), before mirroring
 
@@ -122,54 +129,14 @@ class PlateSetup:
     # ------------------------------------------------------------------ the sequential pass
 
     def prepare(self) -> None:
-        """Prune (where asked), find islands and measure volumes, one part window at a time."""
+        """Prune (where asked), support stubs, find islands and measure volumes, one part
+        window at a time."""
         if self.prepared:
             return
         sl = PlateSlicer(self, apply_removed=False)
         px, py = self.printer.pixel_pitch_mm
         voxel = px * py * self.layer_mm
-        n = self.layer_count
-        band = 2.0 * max(px, py, self.layer_mm)
-        parts_stats = []
-        for i, p in enumerate(self.parts):
-            kept_prev = prev = env_prev = None
-            removed = part_px = sup_px = 0
-            z_lo, z_hi = p.setup.placement.lo[2], p.setup.placement.hi[2]
-            sup_top = p.supports.z_max if p.supports is not None else 0.0
-            for k in range(n):
-                z = self.layer_z(k)
-                if k < self.pad_layers or (z > z_hi + self.layer_mm and z > sup_top):
-                    solid = sl.part_mask(i, k) >= 128
-                    prev, env_prev, kept_prev = solid, None, solid
-                    continue
-                lay = sl.part_layers(i, k, envelope=True)
-                solid = lay["solid"] >= 128
-                if p.mode == "prune":
-                    kept = prune_layer(solid, kept_prev if k > 0 else None)
-                    gone = solid & ~kept
-                    if gone.any():
-                        self.removed[(i, k)] = np.flatnonzero(gone).astype(np.int32)
-                        removed += int(np.count_nonzero(gone))
-                    solid = kept_prev = kept
-                env, sdf = lay.get("envelope"), lay.get("sdf")
-                near = None if sdf is None else (np.abs(sdf) <= band)
-                if env is not None and not (z_lo - self.layer_mm <= z <= z_hi + self.layer_mm):
-                    env = None
-                self.islands += classify_layer(k, solid, prev, env, env_prev, near, p.name)
-                sup = lay["support"]
-                sup_px += int(np.count_nonzero(solid & sup))
-                part_px += int(np.count_nonzero(solid & ~sup))
-                prev, env_prev = solid, env
-            parts_stats.append(
-                {
-                    "name": p.name,
-                    "part_mm3": part_px * voxel,
-                    "supports_mm3": sup_px * voxel,
-                    "pruned_mm3": removed * voxel,
-                    "supports": 0 if p.supports is None else len(p.supports),
-                    "boundary": p.mode,
-                }
-            )
+        parts_stats = [self._prepare_part(sl, i, voxel) for i in range(len(self.parts))]
         pad_px = sum((r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in self.pad_rects)
         self.stats = {
             "parts": parts_stats,
@@ -179,6 +146,104 @@ class PlateSetup:
             "pruned_mm3": sum(s["pruned_mm3"] for s in parts_stats),
         }
         self.prepared = True
+
+    def _prepare_part(self, sl: PlateSlicer, i: int, voxel: float) -> dict[str, Any]:
+        """The sequential pass over part i's window, bottom to top.
+
+        Layer k is rendered with the supports planned so far; every 8-connected component
+        that would start in mid-air (nothing under it on what layer k−1 kept) and has pixels
+        whose column down to the pad is clear of the object's envelope gets a support tip
+        under its most interior such pixel (:func:`~dlpprep.supports.stub_tip`); the pillar is
+        added to layer k−1, so the component now rests on it. What is still unsupported is
+        pruned (``boundary: prune``) or reported as an island."""
+        p = self.parts[i]
+        kept_prev = prev = env_prev = clear_prev = covered = None
+        removed = part_px = sup_px = 0
+        stub_mm3 = 0.0
+        z_lo, z_hi = p.setup.placement.lo[2], p.setup.placement.hi[2]
+        sup_top = p.supports.z_max if p.supports is not None else 0.0
+        for k in range(self.layer_count):
+            z = self.layer_z(k)
+            if k < self.pad_layers or (z > z_hi + self.layer_mm and z > sup_top):
+                solid = sl.part_mask(i, k) >= 128
+                prev, env_prev, kept_prev = solid, None, solid
+                continue
+            lay = sl.part_layers(i, k, envelope=True)
+            solid = lay["solid"] >= 128
+            ref = kept_prev if p.mode == "prune" else prev
+            if p.supports is not None and ref is not None and covered is not None:
+                tips = self._stub_tips(sl, i, k, solid, ref, ~covered)
+                if tips is not None:
+                    stub_mm3 += tips.volume_mm3()
+                    under = sl.pillar_mask(i, tips, self.layer_z(k - 1), clear_prev)
+                    prev, kept_prev = prev | under, kept_prev | under
+                    sup_top = max(sup_top, p.supports.z_max)
+            if p.mode == "prune":
+                kept = prune_layer(solid, kept_prev if k > 0 else None)
+                gone = solid & ~kept
+                if gone.any():
+                    self.removed[(i, k)] = np.flatnonzero(gone).astype(np.int32)
+                    removed += int(np.count_nonzero(gone))
+                solid = kept_prev = kept
+            env = lay["envelope"]
+            near = lay["near"]
+            if not (z_lo - self.layer_mm <= z <= z_hi + self.layer_mm):
+                env = None
+            self.islands += classify_layer(k, solid, prev, env, env_prev, near, p.name)
+            sup = lay["support"]
+            sup_px += int(np.count_nonzero(solid & sup))
+            part_px += int(np.count_nonzero(solid & ~sup))
+            prev, env_prev, clear_prev = solid, env, lay["clear"]
+            covered = ~lay["clear"] if covered is None else (covered | ~lay["clear"])
+        return {
+            "name": p.name,
+            "part_mm3": part_px * voxel,
+            "supports_mm3": sup_px * voxel + stub_mm3,
+            "pruned_mm3": removed * voxel,
+            "supports": 0 if p.supports is None else len(p.supports),
+            "stub_supports": 0 if p.supports is None else p.supports.count("stub"),
+            "boundary": p.mode,
+        }
+
+    def _stub_min_px(self, p: PlacedPart) -> float:
+        """Smallest component that gets a stub tip: with ``keep`` every island of 3+ pixels
+        (the lattice is kept as designed); with ``prune`` only those at least the tip's
+        cross-section (slivers where a strut meets a tilted wall are pruned instead, for a
+        small fraction of the volume a tip each would cost)."""
+        if p.mode != "prune" or p.supports is None:
+            return float(SPECK_PX)
+        px, py = self.printer.pixel_pitch_mm
+        r = p.supports.params.tip_diameter_mm / 2
+        return max(float(SPECK_PX), math.pi * r * r / (px * py))
+
+    def _stub_tips(self, sl, i, k, solid, ref, open_below) -> Supports | None:
+        """Tips for layer k's components that rest on nothing in ``ref`` and can be reached
+        from the pad (``open_below``); adds them to part i's supports, returns the new ones."""
+        labels, ids = unsupported(solid, ref)
+        if len(ids) == 0:
+            return None
+        xs, ys = sl.window_axes(i)
+        objs = _ndimage().find_objects(labels)
+        sizes = np.bincount(labels.ravel())
+        min_px = self._stub_min_px(self.parts[i])
+        found = [
+            stub_tip(labels, j, objs[j - 1], open_below, xs, ys) for j in ids if sizes[j] >= min_px
+        ]
+        found = [t for t in found if t is not None]
+        if not found:
+            return None
+        p = self.parts[i]
+        z_top = self.layer_z(k) - self.layer_mm / 2  # the bottom of layer k
+        new = p.supports.with_tips([t[0] for t in found], [t[1] for t in found], z_top, "stub")
+        tips = replace(
+            new,
+            x=new.x[len(p.supports) :],
+            y=new.y[len(p.supports) :],
+            z_top=new.z_top[len(p.supports) :],
+            kinds=new.kinds[len(p.supports) :],
+        )
+        p.supports = new
+        return tips
 
     def summary_lines(self) -> list[str]:
         """Build-summary lines: parts, volumes, pruning and classified islands."""
@@ -244,13 +309,50 @@ class PlateSlicer:
     def window(self) -> tuple[int, int, int, int]:
         return self.r0, self.r1, self.c0, self.c1
 
+    def window_axes(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel-centre x and y (build mm) of part i's window."""
+        r0, r1, c0, c1 = self.setup.parts[i].window
+        return (np.arange(c0, c1) + 0.5) * self.px, (np.arange(r0, r1) + 0.5) * self.py
+
+    def pillar_mask(self, i: int, supports: Supports, z: float, clear: np.ndarray) -> np.ndarray:
+        """Pixels of ``supports``' pillars at height z on part i's window, where ``clear``."""
+        xs, ys = self.window_axes(i)
+        return (supports.layer_sdf(z, xs, ys) < 0) & clear
+
+    def _envelope(self, p: PlacedPart, z: float, xs, ys, exact: bool) -> dict[str, np.ndarray]:
+        """The object's section on the window: ``inside``; ``clear`` (outside or within the tip
+        bite of the surface); ``near`` (within the boundary band); ``sdf`` when exact.
+
+        Implicit shapes give exact distances cheaply. A mesh's distance is a 2-D distance
+        transform per layer (~0.5 s on a 1600 × 1800 window), so unless ``exact`` is asked
+        for, ``clear`` and ``near`` come from erosion/dilation of its section by discs of the
+        same radii, in whole pixels (the mesh distance is pixel-accurate either way)."""
+        pl, shape = p.setup.placement, p.setup.shape
+        shape_out = (len(ys), len(xs))
+        band = 2.0 * max(self.px, self.py, self.setup.layer_mm)
+        if exact or isinstance(shape, ImplicitShape):
+            sdf = np.broadcast_to(shape.layer_sdf(pl, z, xs, ys), shape_out)
+            return {
+                "inside": sdf < 0,
+                "clear": sdf >= -self.bite_mm,
+                "near": np.abs(sdf) <= band,
+                "sdf": sdf,
+            }
+        inside = np.broadcast_to(shape.layer_inside(pl, z, xs, ys), shape_out)
+        nd = _ndimage()
+        pitch = min(self.px, self.py)
+        deep = nd.binary_erosion(inside, _disc(self.bite_mm / pitch), border_value=1)
+        wide = _disc(band / pitch)
+        near = nd.binary_dilation(inside, wide) & ~nd.binary_erosion(inside, wide, border_value=1)
+        return {"inside": inside, "clear": ~deep, "near": near}
+
     def part_layers(self, i: int, k: int, envelope: bool = False) -> dict[str, np.ndarray]:
         """Part i's window on layer k: ``solid`` uint8 (part ∪ skin ∪ supports ∪ pad),
-        ``support`` bool; with ``envelope``, the object's inside test and its distance."""
+        ``support`` bool; with ``envelope``, the object's section: ``envelope`` (inside),
+        ``clear`` and ``near`` (see :meth:`_envelope`)."""
         s, p, sl = self.setup, self.setup.parts[i], self.slicers[i]
         r0, r1, c0, c1 = p.window
-        xs = (np.arange(c0, c1) + 0.5) * self.px
-        ys = (np.arange(r0, r1) + 0.5) * self.py
+        xs, ys = self.window_axes(i)
         out = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
         sup = np.zeros(out.shape, dtype=bool)
         res: dict[str, np.ndarray] = {"solid": out, "support": sup}
@@ -264,30 +366,37 @@ class PlateSlicer:
         z = s.layer_z(k)
         pl = p.setup.placement
         in_part = pl.lo[2] - s.layer_mm <= z <= pl.hi[2] + s.layer_mm
-        sdf = None
-        need_sdf = (
-            envelope or p.mode == "skin" or (p.supports is not None and z <= p.supports.z_max)
-        )
-        if need_sdf:
-            sdf = np.broadcast_to(p.setup.shape.layer_sdf(pl, z, xs, ys), out.shape)
+        env = None
+        pillars_here = p.supports is not None and z <= p.supports.z_max
+        if envelope or p.mode == "skin" or pillars_here:
+            env = self._envelope(p, z, xs, ys, exact=p.mode == "skin")
         if in_part:
             wm = sl.window_mask(k)
             a, b = sl.r0 - r0, sl.c0 - c0
             view = out[a : a + wm.shape[0], b : b + wm.shape[1]]
             np.maximum(view, wm, out=view)
             if p.mode == "skin":
-                out[self._skin(p, z, xs, ys, sdf)] = 255
-        if p.supports is not None and z <= p.supports.z_max:
-            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & (sdf >= -self.bite_mm)
+                out[self._skin(p, z, xs, ys, env["sdf"])] = 255
+        stubs = None
+        if pillars_here:
+            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & env["clear"]
+            held = p.supports.subset("stub", below_z=z) if self.apply_removed else None
+            if held is not None and len(held):  # under their contacts: clear columns
+                stubs = self.pillar_mask(i, held, z, env["clear"])
             out[pillars] = 255
             sup |= pillars
         if self.apply_removed:
             gone = s.removed.get((i, k))
             if gone is not None:
                 out.flat[gone] = 0
-        if envelope and sdf is not None:
-            res["envelope"] = sdf < 0
-            res["sdf"] = sdf
+            if stubs is not None:  # planned after pruning below them: never pruned away
+                out[stubs] = 255
+        if envelope and env is not None:
+            res["envelope"] = env["inside"]
+            res["clear"] = env["clear"]
+            res["near"] = env["near"]
+            if "sdf" in env:
+                res["sdf"] = env["sdf"]
         return res
 
     def _skin(self, p: PlacedPart, z: float, xs, ys, sdf: np.ndarray) -> np.ndarray:
@@ -330,6 +439,21 @@ class PlateSlicer:
     def layer(self, k: int) -> np.ndarray:
         """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""
         return frame_image(self.setup.printer, self.window, self.window_mask(k))
+
+
+def _ndimage():
+    """scipy.ndimage, imported on first use (it costs ~0.3 s of every CLI start otherwise)."""
+    from scipy import ndimage
+
+    return ndimage
+
+
+def _disc(radius_px: float) -> np.ndarray:
+    """Boolean disc structuring element of ``radius_px`` (at least the 3 × 3 cross)."""
+    rad = max(1.0, radius_px)
+    r = int(math.floor(rad + 1e-9))
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return xx * xx + yy * yy <= rad * rad + 1e-9
 
 
 # ---------------------------------------------------------------------- from the job file

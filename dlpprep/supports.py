@@ -16,7 +16,7 @@ it is clipped to outside the object and combined with the part by ``min`` (union
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -50,10 +50,32 @@ class Supports:
     z_top: np.ndarray
     z_base: float
     params: SupportParams
-    kinds: np.ndarray  # "lowest" or "overhang" per pillar
+    kinds: np.ndarray  # "lowest", "overhang" or "stub" per pillar
 
     def __len__(self) -> int:
         return len(self.x)
+
+    def count(self, kind: str) -> int:
+        """Pillars of one kind."""
+        return int(np.count_nonzero(self.kinds == kind))
+
+    def subset(self, kind: str, below_z: float | None = None) -> Supports:
+        """The pillars of one kind (with contacts at or above ``below_z`` when given)."""
+        m = self.kinds == kind
+        if below_z is not None:
+            m &= self.z_top >= below_z
+        return replace(self, x=self.x[m], y=self.y[m], z_top=self.z_top[m], kinds=self.kinds[m])
+
+    def with_tips(self, x, y, z_top: float, kind: str) -> Supports:
+        """These pillars plus tips at (x[i], y[i]) with contacts at ``z_top`` (mm)."""
+        n = len(x)
+        return replace(
+            self,
+            x=np.concatenate([self.x, np.asarray(x, dtype=float)]),
+            y=np.concatenate([self.y, np.asarray(y, dtype=float)]),
+            z_top=np.concatenate([self.z_top, np.full(n, float(z_top))]),
+            kinds=np.concatenate([self.kinds, np.array([kind] * n, dtype=object)]),
+        )
 
     @property
     def z_max(self) -> float:
@@ -105,8 +127,9 @@ class Supports:
     def to_dict(self) -> dict:
         return {
             "count": len(self),
-            "lowest_points": int(np.count_nonzero(self.kinds == "lowest")),
-            "overhangs": int(np.count_nonzero(self.kinds == "overhang")),
+            "lowest_points": self.count("lowest"),
+            "overhangs": self.count("overhang"),
+            "stubs": self.count("stub"),
             "base_z_mm": round(self.z_base, 6),
             "contacts_mm": [
                 [round(float(a), 4), round(float(b), 4), round(float(c), 4)]
@@ -216,3 +239,26 @@ def plan_supports(
         params,
         np.array([p[3] for p in picks], dtype=object),
     )
+
+
+def stub_tip(
+    labels: np.ndarray,
+    label: int,
+    sl: tuple[slice, slice],
+    open_below: np.ndarray,
+    xs: np.ndarray,
+    ys: np.ndarray,
+) -> tuple[float, float] | None:
+    """Where a tip goes under component ``label`` of a layer that would start in mid-air:
+    the pixel centre (build mm) of its pixels whose column down to the pad is clear of the
+    object (``open_below``) that lies deepest inside the component (largest distance to its
+    edge, so the tip's disc covers most of it); None when no pixel of it can be reached.
+    ``sl``: the component's bounding slices (``scipy.ndimage.find_objects``)."""
+    nd = _ndimage()
+    comp = labels[sl] == label
+    reach = comp & open_below[sl]
+    if not reach.any():
+        return None
+    depth = nd.distance_transform_cdt(np.pad(comp, 1), metric="chessboard")[1:-1, 1:-1]
+    r, c = np.unravel_index(int(np.argmax(np.where(reach, depth, -1))), comp.shape)
+    return float(xs[c + sl[1].start]), float(ys[r + sl[0].start])
