@@ -326,7 +326,8 @@ class PlateSlicer:
         Implicit shapes give exact distances cheaply. A mesh's distance is a 2-D distance
         transform per layer (~0.5 s on a 1600 × 1800 window), so unless ``exact`` is asked
         for, ``clear`` and ``near`` come from erosion/dilation of its section by discs of the
-        same radii, in whole pixels (the mesh distance is pixel-accurate either way)."""
+        same radii in whole pixels, chessboard metric (the mesh distance is pixel-accurate
+        either way; separable min/max filters cost ~5 ms where a disc erosion costs ~100)."""
         pl, shape = p.setup.placement, p.setup.shape
         shape_out = (len(ys), len(xs))
         band = 2.0 * max(self.px, self.py, self.setup.layer_mm)
@@ -339,11 +340,10 @@ class PlateSlicer:
                 "sdf": sdf,
             }
         inside = np.broadcast_to(shape.layer_inside(pl, z, xs, ys), shape_out)
-        nd = _ndimage()
         pitch = min(self.px, self.py)
-        deep = nd.binary_erosion(inside, _disc(self.bite_mm / pitch), border_value=1)
-        wide = _disc(band / pitch)
-        near = nd.binary_dilation(inside, wide) & ~nd.binary_erosion(inside, wide, border_value=1)
+        deep = _square_filter(inside, self.bite_mm / pitch, grow=False)
+        n = band / pitch
+        near = _square_filter(inside, n, grow=True) & ~_square_filter(inside, n, grow=False)
         return {"inside": inside, "clear": ~deep, "near": near}
 
     def part_layers(self, i: int, k: int, envelope: bool = False) -> dict[str, np.ndarray]:
@@ -448,12 +448,25 @@ def _ndimage():
     return ndimage
 
 
-def _disc(radius_px: float) -> np.ndarray:
-    """Boolean disc structuring element of ``radius_px`` (at least the 3 × 3 cross)."""
-    rad = max(1.0, radius_px)
-    r = int(math.floor(rad + 1e-9))
-    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-    return xx * xx + yy * yy <= rad * rad + 1e-9
+def _square_filter(mask: np.ndarray, radius_px: float, grow: bool) -> np.ndarray:
+    """``mask`` dilated (``grow``) or eroded by a square of half-side ``radius_px`` (at least 1
+    pixel), as separable max/min filters on the mask's bounding box (plus the radius);
+    outside the window counts as outside the object."""
+    nd = _ndimage()
+    r = max(1, int(math.floor(radius_px + 1e-9)))
+    out = np.zeros(mask.shape, dtype=bool)
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    if not len(rows):
+        return out
+    box = np.s_[
+        max(0, rows[0] - r) : rows[-1] + r + 1,
+        max(0, cols[0] - r) : cols[-1] + r + 1,
+    ]
+    f = nd.maximum_filter1d if grow else nd.minimum_filter1d
+    m = mask[box].astype(np.uint8)
+    m = f(f(m, 2 * r + 1, axis=0, mode="constant", cval=0), 2 * r + 1, axis=1, mode="constant")
+    out[box] = m.astype(bool)
+    return out
 
 
 # ---------------------------------------------------------------------- from the job file

@@ -13,6 +13,9 @@ scaffold:
   frame: part          # the lattice turns with the part; "machine" keeps it on the printer axes
   # skin_um: 300       # uncomment for a solid 300 µm shell (cortical-bone-like)
 orientation: 45          # tilted 45° about x
+base: {thickness_mm: 0.5, margin_mm: 1.0}
+supports: {enabled: true}   # tips under the lowest points, downward faces and stubs
+boundary: prune      # what no tip can reach (stubs over the part itself) is removed
 layer_um: 50
 output:
   path: out/vertebra-L2-45.zip

@@ -10,6 +10,7 @@ scaffold:
   strut_um: 400
   method: exact
 orientation: 90
+boundary: prune      # strut stubs cut by the side walls would start in mid-air
 layer_um: 50
 exposure:
   layer_s: 30

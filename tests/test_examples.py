@@ -1,0 +1,81 @@
+"""Every shipped example prints: built through the CLI, read back with an island check written
+here (not dlpprep's islands module): no leading empty layer, and no 8-connected component of
+3+ pixels on a layer above the first that touches nothing solid on the layer below."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+
+import numpy as np
+import pytest
+from PIL import Image
+from scipy import ndimage
+
+from .conftest import EXAMPLES, run_cli
+
+EIGHT = np.ones((3, 3), dtype=bool)
+MIN_ISLAND_PX = 3
+
+
+def read_back(path) -> tuple[int, list[tuple[int, int]]]:
+    """(leading empty layers, [(1-based layer, pixels)] of islands of 3+ px) of a ChiTuBox
+    zip, from its PNGs alone (``1.png`` is layer 1)."""
+    with zipfile.ZipFile(path) as z:
+        n = sum(1 for f in z.namelist() if f.endswith(".png") and f[:-4].isdigit())
+        leading, islands, prev = 0, [], None
+        for k in range(1, n + 1):
+            cur = np.asarray(Image.open(io.BytesIO(z.read(f"{k}.png"))).convert("L")) > 127
+            if prev is None:
+                if not cur.any():
+                    leading += 1
+                    continue
+                prev = cur
+                continue
+            rows, cols = np.flatnonzero(cur.any(1)), np.flatnonzero(cur.any(0))
+            if len(rows):
+                box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+                c, p = cur[box], prev[box]
+                lab, count = ndimage.label(c, structure=EIGHT)
+                touched = np.zeros(count + 1, dtype=bool)
+                touched[lab[c & p]] = True
+                sizes = np.bincount(lab.ravel(), minlength=count + 1)
+                islands += [
+                    (k, int(sizes[i]))
+                    for i in range(1, count + 1)
+                    if not touched[i] and sizes[i] >= MIN_ISLAND_PX
+                ]
+            prev = cur
+    return leading, islands
+
+
+def test_the_check_finds_what_it_should(tmp_path):
+    """The checker itself: a floating 3 × 3 block on layer 3 and a leading empty layer."""
+    frames = [np.zeros((20, 20), np.uint8) for _ in range(4)]
+    frames[1][2:6, 2:6] = 255
+    frames[2][2:6, 2:6] = 255
+    frames[2][10:13, 10:13] = 255  # rests on nothing
+    frames[3][10:13, 10:13] = 255
+    frames[3][2:4, 15:16] = 255  # 2 px: a speck, not counted
+    path = tmp_path / "t.zip"
+    with zipfile.ZipFile(path, "w") as z:
+        for k, f in enumerate(frames, 1):
+            buf = io.BytesIO()
+            Image.fromarray(f).save(buf, "PNG")
+            z.writestr(f"{k}.png", buf.getvalue())
+    assert read_back(path) == (1, [(3, 9)])
+
+
+EXAMPLE_JOBS = sorted(p.name for p in EXAMPLES.glob("*.yaml"))
+
+
+@pytest.mark.parametrize("name", EXAMPLE_JOBS)
+def test_example_prints(name, tmp_path):
+    out = tmp_path / (name[:-5] + ".zip")
+    r = run_cli(
+        "build", EXAMPLES / name, "-o", out, "--format", "zip", "-q", "--no-check", cwd=tmp_path
+    )
+    assert r.returncode == 0, r.stderr
+    leading, islands = read_back(out)
+    assert leading == 0, f"{name}: {leading} empty layer(s) before the first solid one"
+    assert islands == [], f"{name}: {len(islands)} island(s), first {islands[:5]}"
