@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
+import shutil
 import sys
+from dataclasses import replace
+from pathlib import Path
 
 import click
 import yaml
@@ -108,17 +113,40 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
     what = f"plate of {len(job.setup.parts)} parts" if spec.parts else "part"
     err_console.print(
         f"[bold]{spec.name}[/]: {job.printer.id}, {what} {size[0]:.2f} × {size[1]:.2f} × "
-        f"{size[2]:.2f} mm at {_orientation_label(spec.orientation)}, "
+        f"{size[2]:.2f} mm at {_job_orientation_label(spec)}, "
         f"{job.layer_count} layers of {spec.layer_um:g} µm → {job.format}"
     )
     for w in job.warnings:
         err_console.print(f"[yellow]warning:[/] {w}")
-    with counted_bar("slicing", "layers", quiet=quiet) as bar:
-        task = bar.add_task("slice", total=job.layer_count)
-        result = run_build(job, jobs, lambda done, total: bar.update(task, completed=done))
+    final = job.output
+    if strict:  # written beside the target, renamed onto it only when every check passes
+        job = replace(job, output=_strict_temp_path(final))
+    try:
+        with counted_bar("slicing", "layers", quiet=quiet) as bar:
+            task = bar.add_task("slice", total=job.layer_count)
+            result = run_build(job, jobs, lambda done, total: bar.update(task, completed=done))
+        _print_summary(job, result, final)
+        if check is None:
+            check = strict or _pixel_layers(job) <= CHECK_BUDGET_PIXEL_LAYERS
+            if not check:
+                err_console.print(
+                    f"print-readiness checks skipped for a job this size: run 'dlpprep inspect "
+                    f"{final}' (or build with --check)"
+                )
+        if check or strict:
+            _after_build_checks(job, result, strict)
+        if strict:
+            _move_onto(result.path, final)
+    finally:
+        if strict:  # refused or interrupted: nothing of this run is left behind
+            _remove_own(job.output)
+
+
+def _print_summary(job, result, final) -> None:
+    """The build summary: what was written, volume and time, design, plate."""
     rate = result.layers / result.seconds if result.seconds > 0 else float("inf")
     lines = [
-        f"wrote {result.path} ({_human_bytes(result.bytes)}, {result.layers} layers, "
+        f"wrote {final} ({_human_bytes(result.bytes)}, {result.layers} layers, "
         f"{result.seconds:.1f} s, {rate:.0f} layers/s)",
         f"solid volume {result.volume_mm3:.1f} mm³ ({result.volume_mm3 / 1000:.3f} ml resin), "
         f"estimated print time {_hms(result.print_time_s)}",
@@ -137,15 +165,26 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
         lines += job.setup.summary_lines()
     for line in lines:
         err_console.print(line)
-    if check is None:
-        check = strict or _pixel_layers(job) <= CHECK_BUDGET_PIXEL_LAYERS
-        if not check:
-            err_console.print(
-                f"print-readiness checks skipped for a job this size: run 'dlpprep inspect "
-                f"{result.path}' (or build with --check)"
-            )
-    if check or strict:
-        _after_build_checks(job, result, strict)
+
+
+def _strict_temp_path(target: Path) -> Path:
+    """A fresh name beside ``target`` for a ``--strict`` build (same folder: rename is atomic)."""
+    return target.with_name(f".{target.name}.{os.getpid()}.strict{target.suffix}")
+
+
+def _move_onto(made: Path, target: Path) -> None:
+    """Put the checked archive (file or PNG folder) at ``target``."""
+    if made.is_dir() and target.is_dir():
+        shutil.rmtree(target)
+    os.replace(made, target)
+
+
+def _remove_own(made: Path) -> None:
+    """Remove the ``--strict`` temporary archive this run wrote, if it is still there."""
+    if made.is_dir():
+        shutil.rmtree(made, ignore_errors=True)
+    else:
+        made.unlink(missing_ok=True)
 
 
 # read-back checks cost ~15 ms per full-HD layer (decode + labelling), several times the
@@ -167,12 +206,62 @@ def _after_build_checks(job, result, strict: bool) -> None:
             return
         raise
     issues = post_build_report(job, result, err_console)
+    for hint in fix_hints(job, issues):
+        err_console.print(f"[yellow]fix:[/] {hint}")
     if strict and issues:
         raise DlpprepError(
             f"{len(issues)} print-readiness issue(s) found (see above)",
             field="--strict",
-            fix="fix the design or build without --strict",
+            fix="apply the fixes named above, or build without --strict",
         )
+
+
+def fix_hints(job, issues: list[str]) -> list[str]:
+    """The job keys that remove island and empty-layer warnings, for this job."""
+    spec, out = job.spec, []
+    tilted = _tilted(spec)
+    has_supports = spec.supports is not None and spec.supports.enabled
+    if any("island" in i for i in issues):
+        if (spec.boundary if isinstance(spec.boundary, str) else spec.boundary.mode) == "keep":
+            out.append(
+                "islands: 'boundary: prune' removes strut stubs that start in mid-air (the "
+                "build summary gives the volume removed)"
+            )
+        if not has_supports:
+            out.append(
+                "islands: 'supports: {enabled: true}' with 'base: {thickness_mm: 0.5}' puts "
+                "tips under the lowest points, downward faces and stubs (docs/build-plate.md)"
+            )
+    empty = [i for i in issues if "empty layer" in i]
+    if any(re.search(r"empty layer\(s\): 0(\D|$)", i) for i in empty):  # 0-based: leading
+        out.append(
+            "leading empty layers: "
+            + (
+                "'supports: {enabled: true}' and 'base: {thickness_mm: 0.5}' give a tilted part "
+                "a pad and pillars from the first layer"
+                if tilted and not has_supports
+                else "'base: {thickness_mm: 0.5}' adds a solid pad from the first layer"
+            )
+        )
+    elif empty:
+        out.append(
+            "empty layers above solid ones print nothing and cost only print time (a tilted "
+            "part's top edge can leave its last layers without lattice)"
+        )
+    return out
+
+
+def _tilted(spec) -> bool:
+    orients = [p.orientation for p in spec.parts] if spec.parts else [spec.orientation]
+    return any(o != "vertical" for o in orients)
+
+
+def _job_orientation_label(spec) -> str:
+    """The job's orientation; a plate's from its parts (``45°``, or ``mixed``)."""
+    if not spec.parts:
+        return _orientation_label(spec.orientation)
+    labels = {_orientation_label(p.orientation) for p in spec.parts}
+    return labels.pop() if len(labels) == 1 else "mixed orientations"
 
 
 def _orientation_label(o) -> str:

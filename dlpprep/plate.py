@@ -262,8 +262,27 @@ class PlateSetup:
                 f"boundary prune removed {s['pruned_mm3']:.2f} mm³ ({pct:.2f} % of the "
                 "parts) of strut stubs that would start in mid-air"
             )
-        lines += summary_lines(self.islands, layer_offset=0)
+        lines += summary_lines(self.islands, layer_offset=1)
+        lines += self._island_fixes()
         return lines
+
+    def _island_fixes(self) -> list[str]:
+        """For islands of 3+ pixels: the job key that removes each class."""
+        kinds = {i.kind for i in self.islands if i.pixels >= SPECK_PX}
+        modes = {p.mode for p in self.parts}
+        out = []
+        if kinds & {"boundary-stub", "interior"} and "keep" in modes:
+            out.append("  fix: 'boundary: prune' removes the stubs that start in mid-air")
+        if "overhang" in kinds and any(p.supports is None for p in self.parts):
+            out.append(
+                "  fix: 'supports: {enabled: true}' puts tips under the overhangs (with 'base:')"
+            )
+        if kinds and not out:
+            out.append(
+                "  fix: 'boundary: prune' removes what no support tip can reach "
+                "(docs/build-plate.md)"
+            )
+        return out
 
     def info(self) -> dict[str, Any]:
         """The plate's record for dlpprep.json."""

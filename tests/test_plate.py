@@ -159,3 +159,48 @@ def test_skin_closes_downward_walls(tmp_path):
         plate.prepare()
         counts[mode] = len([i for i in plate.islands if i.kind == "boundary-stub"])
     assert counts["skin"] < counts["keep"] / 2
+
+
+def test_strict_refusal_leaves_no_archive_and_keeps_the_previous_one(tmp_path):
+    """--strict on a job with islands: exit 2, the warnings name the job keys that fix them,
+    nothing of this run is left and a file already at the output path is untouched."""
+    job = _job(tmp_path, boundary="keep", supports=False, copies=1, name="loose")
+    before = b"an earlier archive the user keeps"
+    (tmp_path / "loose.zip").write_bytes(before)
+    r = run_cli("build", str(job), "-q", "-j", "2", "--strict", cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    assert "'boundary: prune'" in r.stderr and "'supports: {enabled: true}'" in r.stderr
+    assert (tmp_path / "loose.zip").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["loose.yaml", "loose.zip"]
+
+
+def test_strict_success_writes_the_archive(tmp_path):
+    data = {
+        "name": "held",
+        "printer": "envisiontec-perfactory-p3-mini-multilens",
+        "printer_overrides": SMALL,
+        "object": {"box": {"size_mm": [3, 3, 1]}},
+        "output": {"path": "held.zip"},
+    }
+    job = tmp_path / "held.yaml"
+    job.write_text(yaml.safe_dump(data))
+    r = run_cli("build", str(job), "-q", "-j", "2", "--strict", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert zipfile.is_zipfile(tmp_path / "held.zip")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["held.yaml", "held.zip"]
+
+
+def test_summary_layers_are_one_based_and_a_45_plate_says_45(tmp_path):
+    """The summary's island layers are the archive's file numbers (1.png is layer 1)."""
+    import re
+
+    job = _job(tmp_path, boundary="keep", supports=False, copies=1, name="num")
+    r = run_cli("build", str(job), "-q", "-j", "2", "--no-check", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    head = " ".join(r.stderr.split("→")[0].split())
+    assert "at 45°" in head and "vertical" not in head
+    found = _islands_from_archive(tmp_path / "num.zip")  # 0-based indices, any size
+    first = re.search(r"starting on layers (\d+)", " ".join(r.stderr.split()))
+    assert first and int(first.group(1)) == min(k for k, _ in found) + 1
+    assert "fix: 'boundary: prune'" in r.stderr
