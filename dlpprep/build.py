@@ -164,7 +164,7 @@ def _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt) 
         out = Path(spec.output.path)
         out = out if out.is_absolute() else base_dir / out
     else:
-        out = Path.cwd() / (spec.name + WRITERS[fmt].suffix)
+        out = Path.cwd() / (spec.name + printer.suffix_for(fmt, WRITERS[fmt].suffix))
     job = ResolvedJob(spec, base_dir, printer, resin, design, setup, plan, out, fmt)
     job.warnings += notes + _check(job)
     return job
@@ -174,6 +174,12 @@ def _check(job: ResolvedJob) -> list[str]:
     """Warnings a user should read before printing (never fatal here)."""
     out: list[str] = []
     pr, spec = job.printer, job.spec
+    want = pr.suffix_for(job.format, "")
+    if want and job.output.suffix.lower() != want:
+        out.append(
+            f"the {pr.model} lists only files ending in {want}: name the archive "
+            f"'{job.output.stem}{want}' (output.path or -o)"
+        )
     if spec.layer_um not in pr.build.layer_heights_um:
         out.append(
             f"layer_um {spec.layer_um:g} is not among the printer's layer heights "

@@ -117,7 +117,15 @@ class PlateSetup:
         return PlateSlicer(self)
 
     def burn_in_plan(self, plan: ExposurePlan) -> tuple[ExposurePlan, list[str]]:
-        """Pad layers are exposed as burn-in layers."""
+        """Pad layers are exposed as burn-in layers (where the firmware lets the job say so)."""
+        slow = plan.firmware_slow_layers
+        if slow is not None and self.pad_layers > slow:
+            note = (
+                f"the {plan.schedule} firmware exposes only the first {slow} layer(s) at the "
+                f"burn-in time; the other {self.pad_layers - slow} of the {self.pad_layers} pad "
+                "layers get the fade (a thinner pad: base.thickness_mm)"
+            )
+            return plan, [note]
         if self.pad_layers > plan.burn_in_layers:
             note = (
                 f"burn-in raised from {plan.burn_in_layers} to {self.pad_layers} layers to "

@@ -107,7 +107,32 @@ class PrinterProfile(_Strict):
     motion: Motion
     serial: Serial = Field(default_factory=lambda: Serial(nominal=True))
     archive_format: Literal["zip", "sl1", "png"] = "zip"
+    archive_suffix: str | None = Field(
+        default=None,
+        pattern=r"^\.[a-z0-9]+$",
+        description="file extension of archive_format archives (the SL1S lists only .sl1s)",
+    )
+    firmware: Literal["generic", "prusa-sl1-2022", "prusa-sl1"] = Field(
+        default="generic",
+        description="firmware generation: how the printer steps from the burn-in to the normal "
+        "exposure (docs/profiles.md)",
+    )
     machine_type: str = Field(default="", description="machineType / printerModel in archives")
+
+    @model_validator(mode="after")
+    def _fade_the_firmware_accepts(self) -> PrinterProfile:
+        if self.firmware == "prusa-sl1" and self.exposure.fade_layers < 2:
+            raise ValueError(
+                "exposure.fade_layers: the current SL1 firmware fades over at least 2 layers"
+            )
+        return self
+
+    def suffix_for(self, fmt: str, default: str) -> str:
+        """The file extension of a ``fmt`` archive for this printer (``default``: the
+        format's own)."""
+        return (
+            self.archive_suffix if self.archive_suffix and fmt == self.archive_format else default
+        )
 
     @property
     def resolution(self) -> tuple[int, int]:

@@ -28,7 +28,7 @@ def cube_zip(tmp_path_factory) -> Path:
 def test_porous_cube_archive(cube_zip: Path):
     with zipfile.ZipFile(cube_zip) as zf:
         names = zf.namelist()
-        layers = [n for n in names if n.endswith(".png") and n != "preview.png"]
+        layers = [n for n in names if n.endswith(".png") and not n.startswith("preview")]
         assert sorted(layers, key=lambda n: int(n[:-4])) == [f"{k}.png" for k in range(1, 201)]
         header = parse_header(zf.read("run.gcode").decode())
         assert list(header) == list(HEADER_KEYS)
@@ -58,7 +58,8 @@ def test_45_degree_cube_is_sqrt2_taller(tmp_path: Path, cube_zip: Path):
     out = tmp_path / "c45.zip"
     run_cli("build", EXAMPLES / "walker2017-porous-cube-45.yaml", "-o", out, "-q", check=True)
     header = parse_header(zipfile.ZipFile(out).read("run.gcode").decode())
-    assert int(header["totalLayer"]) == math.ceil(200 * math.sqrt(2))
+    # on supports (1 mm clearance) over a 0.5 mm pad (examples/walker2017-porous-cube-45.yaml)
+    assert int(header["totalLayer"]) == math.ceil((0.5 + 1.0 + 10 * math.sqrt(2)) / 0.05)
 
 
 def test_same_job_gives_identical_bytes(tmp_path: Path, write_job):

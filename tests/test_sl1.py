@@ -185,5 +185,108 @@ def test_sl1_layout_and_reader(tmp_path, write_job, monkeypatch):
     a = open_archive(out)
     assert a.format == "sl1" and a.layer_count == 20 and a.resolution_px == (1620, 2560)
     assert a.pixel_pitch_um == pytest.approx((50.0, 50.0))
-    assert a.layer_exposure_s == sl1_exposures(20, 25.0, 2.0, 10)
-    assert a.layer_exposure_s[:4] == pytest.approx([25, 25, 25, 25 - 23 / 11])
+    # the current firmware (the SL1S profile's): layer 1 at 25 s, a straight line to 2 s that
+    # reaches it on layer numFade = 10, each step truncated to whole ms
+    step = (25000 - 2000) / 9
+    want = [25.0] + [int(25000 - k * step) / 1000 for k in range(1, 9)] + [2.0] * 11
+    assert a.layer_exposure_s == want
+    assert a.bottom_layer_count == 1
+
+
+FIRMWARE_TEXT_KEYS = {  # sla-fw slafw/configs/project.py: the TextValue keys of ProjectConfig
+    "jobDir",
+    "action",
+    "fileCreationTimestamp",
+    "printProfile",
+    "materialName",
+    "printerProfile",
+    "printerModel",
+    "printerVariant",
+    "prusaSlicerVersion",
+}
+
+
+def firmware_reads(config_ini: str, names: list[str]) -> tuple[dict, list[str]]:
+    """config.ini and the layer list as the SL1 firmware gets them, its rules restated from
+    sla-fw (configs/ini.py ``_normalize_text``, project.py ``_check_filenames``): per
+    ``name = value`` line, a text value not already in double quotes is wrapped in them;
+    the result is parsed as TOML; layers are the ``.png`` entries whose name without the
+    extension starts with jobDir, sorted."""
+    import tomllib
+
+    lines = []
+    for raw in config_ini.replace("\r\n", "\n").split("\n"):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        m = re.match(r"(?P<name>\w+) *= *(?P<value>.+)", line)
+        if not m:
+            continue
+        name, value = m["name"].strip(), m["value"].strip()
+        if name in FIRMWARE_TEXT_KEYS and not re.fullmatch(r'".*"', value):
+            value = f'"{value}"'
+        lines.append(f"{name} = {value}")
+    cfg = tomllib.loads("\n".join(lines))
+    job = cfg["jobDir"]
+    layers = sorted(
+        n for n in names if n.lower().endswith(".png") and n.rsplit(".", 1)[0].startswith(job)
+    )
+    return cfg, layers
+
+
+@pytest.mark.parametrize(
+    "name",
+    ['bone "A" \\ 1:1', "thumb", "C:\\scaffolds\\femur", "éponge poreuse 1:1 ✓", " padded "],
+)
+def test_firmware_reads_names_exactly(tmp_path, write_job, name):
+    """An SL1S job named with quotes, backslashes, colons, unicode or edge spaces: the firmware's
+    quoting + TOML parse gives the name back, its layer rule finds exactly the layers (the
+    thumbnails never start with jobDir), and dlpprep's reader agrees. Default name .sl1s."""
+    job = {
+        "name": name,
+        "printer": "prusa-sl1s",
+        "printer_overrides": {"projector": {"resolution_px": [200, 160]}},
+        "object": {"box": {"size_mm": [4, 4, 0.3]}},
+        "layer_um": 50,
+    }
+    r = run_cli("build", write_job(job), "-q", "--no-check", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    (out,) = [p for p in tmp_path.iterdir() if p.suffix != ".yaml"]
+    assert out.suffix == ".sl1s"
+    with zipfile.ZipFile(out) as z:
+        cfg, layers = firmware_reads(z.read("config.ini").decode("utf-8"), z.namelist())
+    assert cfg["printProfile"] == name
+    assert len(layers) == 6 == int(cfg["numFast"]) + int(cfg["numSlow"])
+    assert all(not n.startswith("thumbnail") for n in layers)
+    a = open_archive(out)
+    assert a.layer_count == 6 and a.header["printProfile"] == name and not a.notes
+
+
+def test_sl1s_output_named_sl1_is_warned(tmp_path, write_job):
+    job = {
+        "name": "box",
+        "printer": "prusa-sl1s",
+        "printer_overrides": {"projector": {"resolution_px": [200, 160]}},
+        "object": {"box": {"size_mm": [4, 4, 0.1]}},
+    }
+    r = run_cli("build", write_job(job), "-o", tmp_path / "box.sl1", "-q", "--no-check")
+    assert r.returncode == 0
+    assert "ending in .sl1s" in r.stderr and "output.path" in r.stderr
+
+
+@pytest.mark.parametrize("fade", [2, 5, 10])
+def test_fade_schedules_by_firmware(fade):
+    """Plan = estimate = reader for each firmware generation, against the rules written out."""
+    from dlpprep.exposure import ExposurePlan
+
+    new = ExposurePlan(2.0, 1, 25.0, fade, "prusa-sl1")
+    assert new.time_s(0) == 25.0 and new.time_s(fade - 1) == 2.0 and new.time_s(fade) == 2.0
+    if fade > 2:
+        assert new.time_s(1) == int(25000 - (23000 / (fade - 1))) / 1000
+    old = ExposurePlan(2.0, 3, 25.0, fade, "prusa-sl1-2022")
+    loss = 23000 // (fade + 1)
+    assert [old.time_s(k) for k in range(3)] == [25.0] * 3
+    assert old.time_s(3) == (25000 - loss) / 1000 and old.time_s(fade + 3) == 2.0
+    assert sl1_exposures(fade + 5, 25.0, 2.0, fade, "prusa-sl1") == [
+        new.time_s(k) for k in range(fade + 5)
+    ]

@@ -1,12 +1,20 @@
-"""ChiTuBox-style slice zip: ``run.gcode`` + ``1.png … N.png`` + ``preview.png`` (DESIGN.md §5).
+"""ChiTuBox-style slice zip: ``run.gcode`` + ``1.png … N.png`` + ``preview.png`` and
+``preview_cropping.png`` (docs/formats.md).
 
 ``run.gcode`` starts with ``;key:value`` header lines (strict readers stop at the first
 non-header line, so the header comes first), then the start block and, per layer, show the
 image, lift and retract, wait, light on for the exposure, light off. Absolute mm, feeds mm/min.
 PNGs are stored uncompressed in the zip (they are deflated already); text entries are deflated.
+
+As UVtools reads it (``ChituboxZipFile.DecodeInternally``): every line starting with ``;`` is
+split on ``:`` and the second piece kept, so no header value holds a ``:``
+(:func:`header_text`); ``antiAliasLevel`` (1–16) says how many grey levels the layers use; the
+two previews are ``preview.png`` (954 × 850) and ``preview_cropping.png`` (168 × 150).
 """
 
 from __future__ import annotations
+
+import unicodedata
 
 from dlpprep.export.common import (
     ArchiveMeta,
@@ -15,6 +23,7 @@ from dlpprep.export.common import (
     dlpprep_json,
     fmt_num,
 )
+from dlpprep.export.sl1 import thumbnail
 
 HEADER_KEYS = (
     "fileName",
@@ -44,7 +53,29 @@ HEADER_KEYS = (
     "bottomLayerLiftSpeed",
     "bottomLightOffTime",
     "lightOffTime",
+    "antiAliasLevel",
 )
+PREVIEWS = (("preview.png", (954, 850)), ("preview_cropping.png", (168, 150)))
+
+
+def header_text(value: str) -> str:
+    """A header value every reader reads whole: ASCII (accents dropped), one line, no ``:``
+    (UVtools keeps only what precedes a second ``:``) and no ``;``."""
+    text = unicodedata.normalize("NFKD", value).encode("ascii", "ignore").decode("ascii")
+    text = "".join(" " if ord(c) < 32 or ord(c) == 127 else c for c in text)
+    return " ".join(text.replace(":", "-").replace(";", ",").split())
+
+
+def antialias_level(meta: ArchiveMeta) -> int:
+    """``antiAliasLevel`` for the layers written: 1 without anti-aliasing; supersampling
+    s × s: s (clamped to 2–16); gradient (exact pixel coverage, any grey): 16."""
+    mode = meta.info.get("antialias", "none")
+    if mode == "gradient":
+        return 16
+    if mode == "supersample":
+        s = int(((meta.info.get("job") or {}).get("slicing") or {}).get("supersample", 4))
+        return min(16, max(2, s))
+    return 1
 
 
 def layer_name(index: int) -> str:
@@ -60,7 +91,8 @@ class ChituboxZipWriter(ArchiveWriter):
         self.zip.add(layer_name(index), png, compress=False)
 
     def _finish(self, totals: ArchiveTotals) -> None:
-        self.zip.add("preview.png", totals.preview_png)
+        for name, size in PREVIEWS:
+            self.zip.add(name, thumbnail(totals.preview_png, size))
         self.zip.add("run.gcode", run_gcode(self.meta, totals).encode("ascii"), compress=True)
         self.zip.add("dlpprep.json", dlpprep_json(self.meta, totals, self.format), compress=True)
 
@@ -79,11 +111,11 @@ def gcode_header(meta: ArchiveMeta, totals: ArchiveTotals) -> dict[str, str]:
         else mo.lift_speed_mm_min
     )
     values = {
-        "fileName": m.name,
-        "machineType": pr.machine_type or f"{pr.vendor} {pr.model}",
+        "fileName": header_text(m.name) or "job",
+        "machineType": header_text(pr.machine_type or f"{pr.vendor} {pr.model}"),
         "estimatedPrintTime": fmt_num(totals.print_time_s, 1),
         "volume": fmt_num(ml, 4),
-        "resin": m.resin_name or "normal",
+        "resin": header_text(m.resin_name or "") or "normal",
         "weight": fmt_num(ml * 1.1, 4),
         "layerHeight": fmt_num(m.layer_mm, 4),
         "resolutionX": str(rx),
@@ -106,6 +138,7 @@ def gcode_header(meta: ArchiveMeta, totals: ArchiveTotals) -> dict[str, str]:
         "bottomLayerLiftSpeed": fmt_num(bottom_speed, 2),
         "bottomLightOffTime": fmt_num(mo.wait_before_exposure_s, 3),
         "lightOffTime": fmt_num(mo.wait_before_exposure_s, 3),
+        "antiAliasLevel": str(antialias_level(meta)),
     }
     return {k: values[k] for k in HEADER_KEYS}
 

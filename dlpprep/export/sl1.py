@@ -1,4 +1,5 @@
-"""Prusa SL1/SL1S archive (``.sl1``), as PrusaSlicer 2.5 writes it (DESIGN.md §5).
+r"""Prusa SL1/SL1S archive (``.sl1``; the SL1S profile names it ``.sl1s``), as PrusaSlicer 2.5
+writes it and the SL1 firmware (sla-fw) reads it.
 
 A zip with ``config.ini`` (``key = value`` lines, no section header, keys sorted as PrusaSlicer
 sorts them), ``prusaslicer.ini`` (the printer description), one 8-bit grey PNG per layer named
@@ -14,9 +15,17 @@ SL1S profile needs no mirror in dlpprep. Flipping PNG columns toggles ``display_
 flipping rows toggles ``display_mirror_y``; in landscape rows run against PrusaSlicer's Y, so
 the unmirrored image there is ``display_mirror_y = 1``.
 
-Exposure: the SL1 firmware exposes the first :data:`FIRST_SLOW_LAYERS` layers with
-``expTimeFirst`` and then fades linearly over ``numFade`` layers to ``expTime`` (PrusaSlicer's
-print-time estimate does the same); a plan with another burn-in count cannot be expressed.
+Exposure: the printer profile's ``firmware`` decides how the firmware steps from ``expTimeFirst``
+to ``expTime`` over ``numFade`` layers (:mod:`dlpprep.exposure`); the plan and the estimate use
+the same rule.
+
+What the firmware does with config.ini (sla-fw ``slafw/configs/ini.py``, ``project.py``): each
+``name = value`` line's text value is wrapped in double quotes unless it already is one, then the
+whole file is parsed as TOML. A bare value holding ``"`` or ``\`` (or a control character) is
+therefore written here as a TOML basic string, quoted and escaped, which the firmware leaves as
+it is and TOML decodes back to the text; every other value stays bare, as PrusaSlicer writes it.
+Layers are every ``.png`` whose name starts with ``jobDir``: :func:`job_dir` never gives a
+prefix of another entry (the thumbnails).
 """
 
 from __future__ import annotations
@@ -38,8 +47,23 @@ from dlpprep.export.common import (
 from dlpprep.export.png import encode_rgb
 from dlpprep.profiles import PrinterProfile
 
-FIRST_SLOW_LAYERS = 3  # SL1 firmware: layers exposed with expTimeFirst before the fade
 THUMBNAILS = ((400, 400), (800, 480))
+OTHER_ENTRIES = tuple(f"thumbnail/thumbnail{w}x{h}.png" for w, h in THUMBNAILS) + (
+    "config.ini",
+    "prusaslicer.ini",
+    "dlpprep.json",
+)
+TEXT_KEYS = {
+    "action",
+    "fileCreationTimestamp",
+    "jobDir",
+    "materialName",
+    "printProfile",
+    "printerModel",
+    "printerProfile",
+    "printerVariant",
+    "prusaSlicerVersion",
+}
 
 CONFIG_KEYS = (
     "action",
@@ -65,9 +89,31 @@ CONFIG_KEYS = (
 
 
 def job_dir(name: str) -> str:
-    """``jobDir`` (the layer file prefix): the job name in characters any firmware accepts."""
+    """``jobDir`` (the layer file prefix): the job name in characters any firmware accepts,
+    never a prefix of another entry of the archive (the firmware would count it as a layer)."""
     s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "job"
-    return s[:64]
+    s = s[:64]
+    while any(e[:-4].startswith(s) for e in OTHER_ENTRIES if e.endswith(".png")):
+        s += "_"
+    return s
+
+
+def ini_value(key: str, value: str) -> str:
+    """A config.ini value the firmware's quoting and TOML parse read back as ``value``: bare
+    unless it holds a character that breaks ``"value"`` as a TOML string, else a TOML basic
+    string with escapes. Newlines never split a line."""
+    bad = any(c in value for c in '"\\') or any(ord(c) < 32 or ord(c) == 127 for c in value)
+    if key not in TEXT_KEYS or not (bad or value != value.strip()):
+        return value
+    out = []
+    for c in value:
+        if c in '"\\':
+            out.append("\\" + c)
+        elif ord(c) < 32 or ord(c) == 127:
+            out.append(f"\\u{ord(c):04x}")
+        else:
+            out.append(c)
+    return '"' + "".join(out) + '"'
 
 
 def layer_name(prefix: str, index: int) -> str:
@@ -101,8 +147,9 @@ def display_settings(printer: PrinterProfile) -> dict[str, str]:
 
 
 def ini_text(values: dict[str, str]) -> str:
-    """``key = value`` lines, sorted by key (byte order, as PrusaSlicer writes them)."""
-    return "".join(f"{k} = {values[k]}\n" for k in sorted(values))
+    """``key = value`` lines, sorted by key (byte order, as PrusaSlicer writes them), text
+    values as :func:`ini_value` gives them."""
+    return "".join(f"{k} = {ini_value(k, values[k])}\n" for k in sorted(values))
 
 
 def thumbnail(preview_png: bytes, size: tuple[int, int]) -> bytes:
@@ -183,7 +230,12 @@ class Sl1Writer(ArchiveWriter):
             "printer_settings_id": pr.id,
             "printer_technology": "SLA",
             "printer_variant": "default",
-            "sla_material_settings_id": m.resin_name or "",
-            "sla_print_settings_id": m.name,
+            "sla_material_settings_id": _one_line(m.resin_name or ""),
+            "sla_print_settings_id": _one_line(m.name),
         }
         return values
+
+
+def _one_line(text: str) -> str:
+    """Text for a ``key = value`` line of prusaslicer.ini: control characters become spaces."""
+    return "".join(" " if ord(c) < 32 or ord(c) == 127 else c for c in text).strip()

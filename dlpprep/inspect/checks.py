@@ -13,7 +13,6 @@ from typing import Any
 from rich.console import Console
 
 from dlpprep.inspect import inspect_archive
-from dlpprep.inspect.readers import SL1_FIRST_SLOW_LAYERS
 
 # the 3-D distance transform of the feature check costs ~0.1 s and ~10 bytes per pixel of a
 # layer's footprint; above this many pixels it is left to `dlpprep inspect`
@@ -40,11 +39,12 @@ def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
         feature_band=True,
     )
     issues = list(res.issues)
-    if job.format == "sl1" and job.plan.burn_in_layers != SL1_FIRST_SLOW_LAYERS:
+    slow = job.plan.firmware_slow_layers
+    if job.format == "sl1" and slow is not None and job.plan.burn_in_layers != slow:
         issues.append(
-            f"the SL1 firmware exposes the first {SL1_FIRST_SLOW_LAYERS} layers with "
+            f"the {job.printer.firmware} firmware exposes the first {slow} layer(s) with "
             f"expTimeFirst; this job asks for {job.plan.burn_in_layers} burn-in layers "
-            f"(set exposure.burn_in.layers: {SL1_FIRST_SLOW_LAYERS})"
+            f"(set exposure.burn_in.layers: {slow})"
         )
     parts = [f"checked {res.archive.layer_count} layers"]
     if res.porosity is not None and job.design is not None:

@@ -12,6 +12,7 @@ import io
 import json
 import re
 import struct
+import tomllib
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from dlpprep import exposure
 from dlpprep.errors import ArchiveError
 from dlpprep.export.chitubox import parse_header  # the same rule a strict reader applies
 
@@ -312,28 +314,39 @@ def _chitubox(path: Path, fmt: str, gcode: str, names: set[str], read) -> Archiv
 
 
 def parse_ini(text: str) -> dict[str, str]:
-    """``key = value`` lines without sections (SL1 config.ini and prusaslicer.ini)."""
+    """``key = value`` lines without sections (SL1 config.ini and prusaslicer.ini); a value in
+    double quotes is a TOML basic string (how dlpprep writes text the SL1 firmware's own
+    quoting would break) and is unescaped."""
     out: dict[str, str] = {}
     for line in text.splitlines():
         if not line.strip() or line.lstrip().startswith(("#", ";", "[")) or "=" not in line:
             continue
         k, _, v = line.partition("=")
-        out[k.strip()] = v.strip()
+        v = v.strip()
+        if len(v) >= 2 and v[0] == v[-1] == '"':
+            try:
+                v = tomllib.loads(f"v = {v}")["v"]
+            except tomllib.TOMLDecodeError:
+                pass
+        out[k.strip()] = v
     return out
 
 
-def sl1_exposures(n: int, first: float, normal: float, fade: int) -> list[float]:
-    """SL1 firmware plan: 3 layers at ``first``, ``fade`` layers stepping to ``normal``."""
-    out = []
-    for k in range(n):
-        if k < SL1_FIRST_SLOW_LAYERS:
-            out.append(first)
-        elif k - SL1_FIRST_SLOW_LAYERS < fade:
-            j = k - SL1_FIRST_SLOW_LAYERS
-            out.append(first + (normal - first) * (j + 1) / (fade + 1))
-        else:
-            out.append(normal)
-    return out
+def sl1_exposures(
+    n: int, first: float, normal: float, fade: int, schedule: str = "prusa-sl1-2022"
+) -> list[float]:
+    """SL1 firmware plan under a firmware ``schedule`` (:mod:`dlpprep.exposure`)."""
+    return exposure.sl1_exposures(n, first, normal, fade, schedule)
+
+
+def sl1_schedule(cfg: dict[str, str], dj: dict[str, Any] | None) -> str:
+    """The firmware generation an SL1 project is sliced for: PrusaSlicer 2.6+ targets the
+    current firmware; dlpprep names its target in dlpprep.json; else the current firmware."""
+    m = re.search(r"PrusaSlicer-(\d+)\.(\d+)", cfg.get("prusaSlicerVersion", ""))
+    if m:
+        return "prusa-sl1" if (int(m.group(1)), int(m.group(2))) >= (2, 6) else "prusa-sl1-2022"
+    fw = ((dj or {}).get("printer") or {}).get("firmware")
+    return fw if fw in exposure.FIRMWARE_SLOW_LAYERS else "prusa-sl1"
 
 
 def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
@@ -345,13 +358,22 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
     )
     notes: list[str] = []
     prefix = cfg.get("jobDir", "")
-    pat = re.compile(re.escape(prefix) + r"(\d{5})\.png")
-    found = sorted((int(m.group(1)), n) for n in names if (m := pat.fullmatch(n)))
-    if not found:
+    # the firmware's rule (sla-fw Project._check_filenames): every .png whose name without
+    # the extension starts with jobDir is a layer, in sorted order
+    layer_names = sorted(
+        n
+        for n in names
+        if n.lower().endswith(".png") and n[:-4].startswith(prefix) and not n.endswith("/")
+    )
+    if not layer_names:
         raise ArchiveError(f"{path.name}: no layer images {prefix}00000.png …")
-    layer_names = [n for _, n in found]
-    if [i for i, _ in found] != list(range(len(found))):
-        notes.append("layer image numbers are not consecutive from 00000")
+    pat = re.compile(re.escape(prefix) + r"(\d{5})\.png")
+    numbers = [int(m.group(1)) if (m := pat.fullmatch(n)) else -1 for n in layer_names]
+    if numbers != list(range(len(layer_names))):
+        notes.append(
+            "layer images are not exactly jobDir00000.png … in order (the firmware takes every "
+            f"PNG starting with '{prefix}' as a layer)"
+        )
     try:
         declared = int(cfg.get("numFast", "0")) + int(cfg.get("numSlow", "0"))
     except ValueError:
@@ -384,6 +406,8 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
     except (KeyError, ValueError) as e:
         raise ArchiveError(f"{path.name}: config.ini lacks a valid {e}") from None
     mz = printer.get("max_print_height")
+    dj = _dlpprep_json(names, zf.read)
+    schedule = sl1_schedule(cfg, dj)
     return Archive(
         path=path,
         format="sl1",
@@ -391,8 +415,8 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
         layer_height_mm=layer_h,
         resolution_px=(w, h),
         pixel_pitch_um=(size_c / cols * 1000.0, size_r / rows * 1000.0),
-        layer_exposure_s=sl1_exposures(len(layer_names), first_s, exp, fade),
-        bottom_layer_count=min(SL1_FIRST_SLOW_LAYERS, len(layer_names)),
+        layer_exposure_s=sl1_exposures(len(layer_names), first_s, exp, fade, schedule),
+        bottom_layer_count=min(exposure.FIRMWARE_SLOW_LAYERS[schedule], len(layer_names)),
         bottom_exposure_s=first_s,
         exposure_s=exp,
         fade_layers=fade,
@@ -400,6 +424,6 @@ def _sl1(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
         mirror=(disp.get("display_mirror_x") == "1", disp.get("display_mirror_y") == "1"),
         machine=model,
         header={**cfg, **{f"prusaslicer.{k}": v for k, v in printer.items()}},
-        dlpprep=_dlpprep_json(names, zf.read),
+        dlpprep=dj,
         notes=notes,
     )

@@ -8,7 +8,9 @@ model: Original Prusa SL1S SPEED
 technology: msla
 machine_type: SL1S
 archive_format: sl1
-notes: Uses the SL1 archive format (dlpprep build --format sl1).
+archive_suffix: .sl1s    # the SL1S lists only files ending in .sl1s
+firmware: prusa-sl1      # current firmware (PrusaSlicer 2.6+): first layer at expTimeFirst, then a numFade ramp
+notes: Uses the SL1 archive format, named .sl1s (dlpprep build --format sl1).
 projector:
   resolution_px: [1620, 2560]
   pixel_pitch_um: [50, 50]
@@ -27,10 +29,10 @@ light:
   nominal: true
 exposure:
   layer_s: 2
-  burn_in_layers: 3
+  burn_in_layers: 1
   burn_in_s: 25
   fade_layers: 10
-  source: PrusaSlicer 2.5 PrusaResearch.ini (Prusa Orange Tough @0.05 SL1S exposure 2 s, initial 25 s; faded_layers 10); the SL1 firmware exposes the first 3 layers with expTimeFirst, then fades over numFade layers (PrusaSlicer's SLA print-time estimate)
+  source: PrusaSlicer 2.5 PrusaResearch.ini (Prusa Orange Tough @0.05 SL1S exposure 2 s, initial 25 s; faded_layers 10); the current SL1 firmware (sla-fw, slafw/project/project.py, after PrusaSlicer 2.6) exposes layer 1 with expTimeFirst and ramps linearly to expTime over numFade layers; burn_in_layers 1 says so
 motion:
   lift_mm: 5
   lift_speed_mm_min: 300

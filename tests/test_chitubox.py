@@ -1,0 +1,73 @@
+"""ChiTuBox zip as UVtools reads it (UVtools.Core ChituboxZipFile.DecodeInternally, restated):
+every line of run.gcode starting with ';' is split on ':' and its second piece taken as the
+value of the key before it; ``antiAliasLevel`` is read (default 1); ``preview.png`` and
+``preview_cropping.png`` are the two previews."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+
+import pytest
+from PIL import Image
+
+from dlpprep.inspect import open_archive
+
+from .conftest import run_cli, small_printer
+
+
+def uvtools_header(gcode: str) -> dict[str, str]:
+    """Header values as UVtools gets them: ``line.Split(':')[1].Trim()`` for ';' lines."""
+    out: dict[str, str] = {}
+    for line in gcode.splitlines():
+        if not line or line[0] != ";":
+            continue
+        parts = line.split(":")
+        if len(parts) < 2:
+            continue
+        out[parts[0].strip(" ;")] = parts[1].strip()
+    return out
+
+
+def _build(tmp_path, write_job, name, resin=None, antialias="none", supersample=4):
+    job = {
+        "name": name,
+        "printer": "generic-dlp-1080p",
+        "printer_overrides": small_printer(120, 100),
+        "object": {"box": {"size_mm": [2, 2, 0.2]}},
+        "slicing": {"antialias": antialias, "supersample": supersample},
+        "output": {"path": "out.zip", "format": "zip"},
+    }
+    if resin:
+        job["resin"] = resin
+    r = run_cli("build", write_job(job), "-q", "--no-check", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    return tmp_path / "out.zip"
+
+
+@pytest.mark.parametrize("name", ["ratio 1:1", "a:b:c", "crâne; 2:1 ✓"])
+def test_header_values_survive_the_colon_split(tmp_path, write_job, name):
+    out = _build(tmp_path, write_job, name, resin="ppf-def")
+    with zipfile.ZipFile(out) as z:
+        gcode = z.read("run.gcode").decode("ascii")
+    ours = open_archive(out).header
+    theirs = uvtools_header(gcode)
+    for key, value in ours.items():
+        assert ":" not in value, (key, value)
+        assert theirs[key] == value, key  # UVtools reads every header value whole
+    assert theirs["fileName"].startswith("ratio 1-1") or "-" in theirs["fileName"]
+    assert theirs["resin"] == ours["resin"] and "PPF" in theirs["resin"]
+
+
+@pytest.mark.parametrize(
+    "antialias,supersample,level",
+    [("none", 4, "1"), ("gradient", 4, "16"), ("supersample", 8, "8")],
+)
+def test_antialias_level_and_previews(tmp_path, write_job, antialias, supersample, level):
+    out = _build(tmp_path, write_job, "aa", antialias=antialias, supersample=supersample)
+    with zipfile.ZipFile(out) as z:
+        head = uvtools_header(z.read("run.gcode").decode("ascii"))
+        assert head["antiAliasLevel"] == level
+        sizes = {n: Image.open(io.BytesIO(z.read(n))).size for n in z.namelist() if "preview" in n}
+    assert sizes == {"preview.png": (954, 850), "preview_cropping.png": (168, 150)}
+    assert open_archive(out).header["antiAliasLevel"] == level
