@@ -15,6 +15,7 @@ vertex per crossed edge); above ``--max-triangles`` the command refuses unless `
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
@@ -268,5 +269,22 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
     _atomic_write(output, data)
     err_console.print(
         f"wrote {output} ({len(m.faces):,} triangles, {len(data) / 1e6:.1f} MB, "
-        f"volume {m.volume:.1f} mm³, watertight: {'yes' if m.is_watertight else 'no'})"
+        f"{reloaded_summary(data, fmt)})"
     )
+
+
+def reloaded_summary(data: bytes, fmt: str) -> str:
+    """Volume and closedness as a reader finds them: the written bytes loaded again with
+    trimesh (vertices merged by position, as STL readers do); watertight only if every edge
+    is shared by exactly two faces."""
+    import trimesh
+
+    try:
+        loaded = trimesh.load(io.BytesIO(data), file_type=fmt, force="mesh")
+    except Exception as e:  # noqa: BLE001 - a reader we lack: say so rather than guess
+        return f"watertight: not checked (reloading .{fmt} failed: {type(e).__name__})"
+    loaded.merge_vertices()
+    _, counts = np.unique(loaded.edges_sorted, axis=0, return_counts=True)
+    bad = int(np.count_nonzero(counts != 2))
+    closed = "yes" if bad == 0 else f"no ({bad:,} edges not shared by exactly 2 faces)"
+    return f"volume {loaded.volume:.1f} mm³, watertight on reload: {closed}"
