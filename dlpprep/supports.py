@@ -91,25 +91,29 @@ class Supports:
         return np.where(active, r, 0.0)
 
     def layer_sdf(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        """Planar signed distance of the union of pillars at height z on the grid (mm)."""
+        """Planar signed distance of the union of pillars at height z on the grid (mm): exact
+        within a pixel or more around each disc, ``inf`` further away. All pillars at once:
+        one stamp of pixel offsets per pillar, merged with ``np.minimum.at``."""
         out = np.full((len(ys), len(xs)), np.inf, dtype=np.float32)
         r = self.radius(z)
-        if not len(xs) or not len(ys):
+        on = np.flatnonzero(r > 0)
+        if not len(xs) or not len(ys) or not len(on):
             return out
         px = float(xs[1] - xs[0]) if len(xs) > 1 else 1.0
         py = float(ys[1] - ys[0]) if len(ys) > 1 else 1.0
-        for i in np.flatnonzero(r > 0):
-            ri = r[i]
-            j0 = max(0, int(math.floor((self.x[i] - ri - xs[0]) / px)) - 1)
-            j1 = min(len(xs), int(math.ceil((self.x[i] + ri - xs[0]) / px)) + 2)
-            i0 = max(0, int(math.floor((self.y[i] - ri - ys[0]) / py)) - 1)
-            i1 = min(len(ys), int(math.ceil((self.y[i] + ri - ys[0]) / py)) + 2)
-            if j0 >= j1 or i0 >= i1:
-                continue
-            dx = (xs[j0:j1] - self.x[i])[None, :]
-            dy = (ys[i0:i1] - self.y[i])[:, None]
-            d = (np.sqrt(dx * dx + dy * dy) - ri).astype(np.float32)
-            np.minimum(out[i0:i1, j0:j1], d, out=out[i0:i1, j0:j1])
+        rmax = float(r[on].max())
+        hx, hy = int(math.ceil(rmax / px)) + 1, int(math.ceil(rmax / py)) + 1
+        cx = np.floor((self.x[on] - xs[0]) / px).astype(np.int64)
+        cy = np.floor((self.y[on] - ys[0]) / py).astype(np.int64)
+        jj = cx[:, None, None] + np.arange(-hx, hx + 2)[None, None, :]
+        ii = cy[:, None, None] + np.arange(-hy, hy + 2)[None, :, None]
+        jj, ii = np.broadcast_arrays(jj, ii)
+        ok = (jj >= 0) & (jj < len(xs)) & (ii >= 0) & (ii < len(ys))
+        jc, ic = np.clip(jj, 0, len(xs) - 1), np.clip(ii, 0, len(ys) - 1)
+        dx = xs[jc] - self.x[on][:, None, None]
+        dy = ys[ic] - self.y[on][:, None, None]
+        d = (np.sqrt(dx * dx + dy * dy) - r[on][:, None, None]).astype(np.float32)
+        np.minimum.at(out, (ic[ok], jc[ok]), d[ok])
         return out
 
     def volume_mm3(self) -> float:
