@@ -521,7 +521,6 @@ def plate_setup(
     spec: Any, base_dir: Path, printer: PrinterProfile
 ) -> tuple[PlateSetup, Design | None]:
     """Place every copy of every part, plan supports and pads; every check before slicing."""
-    from dlpprep.build import shape_from_spec  # the one place objects become shapes
     from dlpprep.job import PartSpec
 
     ix, iy = printer.image_extent_mm
@@ -541,6 +540,64 @@ def plate_setup(
     z0 = pad_layers * layer_mm + (sup.height_mm if sup else 0.0)
     margin = base.margin_mm if base and not base.shared else 0.0
     top_mode = boundary_mode(spec.boundary)
+
+    resolved, footprints = _resolve_entries(entries, base_dir, margin)
+    if len(footprints) == 1 and footprints[0].centre_mm is None:
+        centres = [(area[0] / 2.0, area[1] / 2.0)]
+        if footprints[0].width_mm > area[0] or footprints[0].depth_mm > area[1]:
+            centres = pack(footprints, area, spec.packing.gap_mm)  # raises, naming it
+    else:
+        centres = pack(footprints, area, spec.packing.gap_mm)
+
+    parts: list[PlacedPart] = []
+    pad_rects: list[Rect] = []
+    it = iter(zip(footprints, centres, strict=True))
+    for e, _label, design, shape, rotation, lo, hi in resolved:
+        mode, skin_mm = boundary_mode(e.boundary) if e.boundary is not None else top_mode
+        base_supports: Supports | None = None
+        first: Placement | None = None
+        for _c in range(e.copies):
+            fp, centre = next(it)
+            pl = place(lo, hi, rotation, area, printer.build.max_height_mm - z0, centre)
+            pl = _lift(pl, z0)
+            setup = _copy_setup(spec, printer, e, shape, pl, design)
+            supports = None
+            if sup is not None:
+                if base_supports is None or setup.frame == "machine":  # machine: per copy
+                    supports = _plan(sup, shape, pl, pad_layers * layer_mm, layer_mm, setup)
+                    if base_supports is None:
+                        base_supports, first = supports, pl
+                else:  # the lattice moves with the copy: the same contacts, translated
+                    d = pl.translation - first.translation
+                    supports = replace(
+                        base_supports, x=base_supports.x + d[0], y=base_supports.y + d[1]
+                    )
+            x0, y0 = pl.lo[0] - margin, pl.lo[1] - margin
+            x1, y1 = pl.hi[0] + margin, pl.hi[1] + margin
+            if base and not base.shared:
+                pad_rects.append(_px_rect(x0, x1, y0, y1, printer))
+            g = max(0.0, (sup.diameter_mm / 2 if sup else 0.0) - margin)  # pillars past the pad
+            window = _px_rect(x0 - g, x1 + g, y0 - g, y1 + g, printer, 1)
+            parts.append(PlacedPart(fp.name, setup, mode, skin_mm, supports, window))
+    if base and base.shared:
+        pad_rects.append(_shared_pad_rect(parts, base.margin_mm, area, printer))
+    designs = [p.setup.design for p in parts]
+    common = designs[0] if all(d == designs[0] for d in designs) else None
+    plate = PlateSetup(
+        printer,
+        layer_mm,
+        parts,
+        pad_layers,
+        pad_rects,
+        spec.slicing.antialias,
+        sup.angle_deg if sup else 30.0,
+    )
+    return plate, common
+
+
+def _resolve_entries(entries, base_dir: Path, margin: float) -> tuple[list, list[Footprint]]:
+    """Design, shape, rotation and rotated bounds of each entry; one footprint per copy."""
+    from dlpprep.build import shape_from_spec  # the one place objects become shapes
 
     resolved = []
     footprints: list[Footprint] = []
@@ -565,114 +622,52 @@ def plate_setup(
                     tuple(e.position_mm) if e.position_mm else None,
                 )
             )
-    if len(footprints) == 1 and footprints[0].centre_mm is None:
-        centres = [(area[0] / 2.0, area[1] / 2.0)]
-        if footprints[0].width_mm > area[0] or footprints[0].depth_mm > area[1]:
-            centres = pack(footprints, area, spec.packing.gap_mm)  # raises, naming it
-    else:
-        centres = pack(footprints, area, spec.packing.gap_mm)
+    return resolved, footprints
 
-    parts: list[PlacedPart] = []
-    pad_rects: list[Rect] = []
-    it = iter(zip(footprints, centres, strict=True))
-    for e, _label, design, shape, rotation, lo, hi in resolved:
-        mode, skin_mm = boundary_mode(e.boundary) if e.boundary is not None else top_mode
-        base_supports: Supports | None = None
-        first: Placement | None = None
-        for _c in range(e.copies):
-            fp, centre = next(it)
-            pl = place(lo, hi, rotation, area, printer.build.max_height_mm - z0, centre)
-            pl = _lift(pl, z0)
-            sc = e.scaffold
-            skin = {}  # a scaffold's own skin (dlpprep.design.skin), where the job gives one
-            if sc is not None and getattr(sc, "skin_um", None):
-                skin = {"skin_mm": sc.skin_um / 1000.0, "skin_faces": tuple(sc.skin_faces)}
-            setup = SliceSetup(
-                printer=printer,
-                shape=shape,
-                placement=pl,
-                layer_mm=layer_mm,
-                design=design,
-                frame=sc.frame if sc else "part",
-                origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
-                antialias=spec.slicing.antialias,
-                supersample=spec.slicing.supersample,
-                **skin,
-            )
-            supports = None
-            if sup is not None:
-                if base_supports is None:
-                    params = SupportParams(
-                        sup.tip_diameter_mm,
-                        sup.diameter_mm,
-                        sup.angle_deg,
-                        sup.spacing_mm,
-                        sup.height_mm,
-                        sup.tip_length_mm,
-                    )
-                    base_supports = plan_supports(
-                        shape,
-                        pl,
-                        params,
-                        pad_layers * layer_mm,
-                        layer_mm,
-                        design,
-                        setup.frame,
-                        setup.origin_mm,
-                    )
-                    first = pl
-                    supports = base_supports
-                elif setup.frame == "machine":  # the lattice differs per copy: plan afresh
-                    supports = plan_supports(
-                        shape,
-                        pl,
-                        base_supports.params,
-                        pad_layers * layer_mm,
-                        layer_mm,
-                        design,
-                        setup.frame,
-                        setup.origin_mm,
-                    )
-                else:
-                    assert first is not None
-                    d = pl.translation - first.translation
-                    supports = replace(
-                        base_supports, x=base_supports.x + d[0], y=base_supports.y + d[1]
-                    )
-            x0, y0 = pl.lo[0] - margin, pl.lo[1] - margin
-            x1, y1 = pl.hi[0] + margin, pl.hi[1] + margin
-            if base and not base.shared:
-                pad_rects.append(_px_rect(x0, x1, y0, y1, printer))
-            r = sup.diameter_mm / 2 if sup else 0.0
-            window = _px_rect(
-                min(x0, pl.lo[0] - r),
-                max(x1, pl.hi[0] + r),
-                min(y0, pl.lo[1] - r),
-                max(y1, pl.hi[1] + r),
-                printer,
-                1,
-            )
-            parts.append(PlacedPart(fp.name, setup, mode, skin_mm, supports, window))
-    if base and base.shared:
-        m = base.margin_mm
-        lo = np.min([p.setup.placement.lo for p in parts], axis=0)
-        hi = np.max([p.setup.placement.hi for p in parts], axis=0)
-        if lo[0] - m < 0 or lo[1] - m < 0 or hi[0] + m > area[0] or hi[1] + m > area[1]:
-            raise PlacementError(
-                f"the shared pad ({m:g} mm around all parts) reaches outside the build area",
-                field="base.margin_mm",
-                fix="reduce the margin or print fewer parts",
-            )
-        pad_rects.append(_px_rect(lo[0] - m, hi[0] + m, lo[1] - m, hi[1] + m, printer))
-    designs = [p.setup.design for p in parts]
-    common = designs[0] if all(d == designs[0] for d in designs) else None
-    plate = PlateSetup(
-        printer,
-        layer_mm,
-        parts,
-        pad_layers,
-        pad_rects,
-        spec.slicing.antialias,
-        sup.angle_deg if sup else 30.0,
+
+def _copy_setup(spec, printer: PrinterProfile, e, shape, pl: Placement, design) -> SliceSetup:
+    """The single-part slice setup of one placed copy."""
+    sc = e.scaffold
+    skin = {}  # a scaffold's own skin (dlpprep.design.skin), where the job gives one
+    if sc is not None and getattr(sc, "skin_um", None):
+        skin = {"skin_mm": sc.skin_um / 1000.0, "skin_faces": tuple(sc.skin_faces)}
+    return SliceSetup(
+        printer=printer,
+        shape=shape,
+        placement=pl,
+        layer_mm=spec.layer_um / 1000.0,
+        design=design,
+        frame=sc.frame if sc else "part",
+        origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
+        antialias=spec.slicing.antialias,
+        supersample=spec.slicing.supersample,
+        **skin,
     )
-    return plate, common
+
+
+def _plan(sup, shape, pl: Placement, z_base: float, layer_mm: float, setup) -> Supports:
+    """Envelope contacts of one copy (stub tips follow in :meth:`PlateSetup.prepare`)."""
+    params = SupportParams(
+        sup.tip_diameter_mm,
+        sup.diameter_mm,
+        sup.angle_deg,
+        sup.spacing_mm,
+        sup.height_mm,
+        sup.tip_length_mm,
+    )
+    return plan_supports(
+        shape, pl, params, z_base, layer_mm, setup.design, setup.frame, setup.origin_mm
+    )
+
+
+def _shared_pad_rect(parts: list[PlacedPart], m: float, area, printer: PrinterProfile) -> Rect:
+    """One pad ``m`` mm around all parts, inside the build area."""
+    lo = np.min([p.setup.placement.lo for p in parts], axis=0)
+    hi = np.max([p.setup.placement.hi for p in parts], axis=0)
+    if lo[0] - m < 0 or lo[1] - m < 0 or hi[0] + m > area[0] or hi[1] + m > area[1]:
+        raise PlacementError(
+            f"the shared pad ({m:g} mm around all parts) reaches outside the build area",
+            field="base.margin_mm",
+            fix="reduce the margin or print fewer parts",
+        )
+    return _px_rect(lo[0] - m, hi[0] + m, lo[1] - m, hi[1] + m, printer)

@@ -5,6 +5,7 @@ here (not dlpprep's islands module): no leading empty layer, and no 8-connected 
 from __future__ import annotations
 
 import io
+import os
 import zipfile
 
 import numpy as np
@@ -66,7 +67,25 @@ def test_the_check_finds_what_it_should(tmp_path):
     assert read_back(path) == (1, [(3, 9)])
 
 
-EXAMPLE_JOBS = sorted(p.name for p in EXAMPLES.glob("*.yaml"))
+# The vertebrae (D4K, 2800 × 1660 px, about 1000 and 1600 layers, ~1700 support pillars) take
+# minutes to build and read back on two cores, far over this file's budget: they run when
+# DLPPREP_ALL_EXAMPLES=1 is set (docs/build-plate.md gives their measured cost).
+LARGE = {"vertebra-L2.yaml", "vertebra-L2-45.yaml"}
+EXAMPLE_JOBS = [
+    pytest.param(
+        p.name,
+        marks=pytest.mark.skipif(
+            p.name in LARGE and not os.environ.get("DLPPREP_ALL_EXAMPLES"),
+            reason="large example: set DLPPREP_ALL_EXAMPLES=1 (minutes on two cores)",
+        ),
+    )
+    for p in sorted(EXAMPLES.glob("*.yaml"))
+]
+
+
+def test_every_example_is_listed():
+    assert len(EXAMPLE_JOBS) == len(list(EXAMPLES.glob("*.yaml"))) >= 10
+    assert LARGE <= {p.name for p in EXAMPLES.glob("*.yaml")}
 
 
 @pytest.mark.parametrize("name", EXAMPLE_JOBS)
