@@ -18,6 +18,7 @@ Without an envelope (reading an archive) the classes are ``speck`` and ``island`
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,13 +76,14 @@ def classify_layer(
     prev: np.ndarray | None,
     envelope: np.ndarray | None = None,
     envelope_prev: np.ndarray | None = None,
-    near_wall: np.ndarray | None = None,
+    near_wall: np.ndarray | Callable[[], np.ndarray] | None = None,
     part: str | None = None,
 ) -> list[Island]:
     """Islands of layer ``k`` (boolean masks on the same window), classified.
 
     ``envelope``: the object's inside test on layer k (and k−1); ``near_wall``: pixels within the
-    boundary band of the object's surface. Both optional."""
+    boundary band of the object's surface, or a function giving them (called only when an
+    island needs it). Both optional."""
     if prev is None or not cur.any():
         return []
     labels, ids = unsupported(cur, prev)
@@ -108,12 +110,16 @@ def classify_layer(
             kind = "island"
         elif new_env[sl][m].any():
             kind = "overhang"
-        elif near_wall is not None and near_wall[sl][m].any():
+        elif near_wall is not None and _resolved(near_wall)[sl][m].any():
             kind = "boundary-stub"
         else:
             kind = "interior"
         out.append(Island(k, size, kind, int(r + sl[0].start), int(c + sl[1].start), part))
     return out
+
+
+def _resolved(near_wall):
+    return near_wall() if callable(near_wall) else near_wall
 
 
 def _ranges(layers: list[int], limit: int = 8) -> str:

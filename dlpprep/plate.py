@@ -348,11 +348,12 @@ class PlateSlicer:
 
     def _envelope(self, p: PlacedPart, z: float, xs, ys, exact: bool) -> dict[str, np.ndarray]:
         """The object's section on the window: ``inside``; ``clear`` (outside or within the tip
-        bite of the surface); ``near`` (within the boundary band); ``sdf`` when exact.
+        bite of the surface); ``near`` (within the boundary band: an array, or for meshes a
+        function computing it on demand); ``sdf`` when exact.
 
         Implicit shapes give exact distances cheaply. A mesh's distance is a 2-D distance
         transform per layer (~0.5 s on a 1600 × 1800 window), so unless ``exact`` is asked
-        for, ``clear`` and ``near`` come from erosion/dilation of its section by discs of the
+        for, ``clear`` and ``near`` come from erosion/dilation of its section by squares of the
         same radii in whole pixels, chessboard metric (the mesh distance is pixel-accurate
         either way; separable min/max filters cost ~5 ms where a disc erosion costs ~100)."""
         pl, shape = p.setup.placement, p.setup.shape
@@ -370,7 +371,15 @@ class PlateSlicer:
         pitch = min(self.px, self.py)
         deep = _square_filter(inside, self.bite_mm / pitch, grow=False)
         n = band / pitch
-        near = _square_filter(inside, n, grow=True) & ~_square_filter(inside, n, grow=False)
+
+        memo: list[np.ndarray] = []
+
+        def near() -> np.ndarray:  # only when an island is classified; once per layer
+            if not memo:
+                grown = _square_filter(inside, n, grow=True)
+                memo.append(grown & ~_square_filter(inside, n, grow=False))
+            return memo[0]
+
         return {"inside": inside, "clear": ~deep, "near": near}
 
     def part_layers(self, i: int, k: int, envelope: bool = False) -> dict[str, np.ndarray]:

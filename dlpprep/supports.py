@@ -142,6 +142,14 @@ class Supports:
         }
 
 
+def _inside(shape, placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """The envelope's inside test on a grid, without distances where the shape offers it (a
+    mesh's distance is a 2-D distance transform per call)."""
+    if hasattr(shape, "layer_inside"):
+        return shape.layer_inside(placement, z, xs, ys)
+    return shape.layer_sdf(placement, z, xs, ys) < 0
+
+
 def underside_height_map(shape, placement: Placement, grid_mm: float, dz_mm: float):
     """(xs, ys, H): the lowest build z at which each grid point is inside the object's envelope
     (inf where the object never covers it), sampled every ``dz_mm`` from the part's bottom."""
@@ -153,7 +161,7 @@ def underside_height_map(shape, placement: Placement, grid_mm: float, dz_mm: flo
     h = np.full((ny, nx), np.inf)
     z = lo[2] + dz_mm / 2
     while z < hi[2]:
-        inside = np.broadcast_to(shape.layer_sdf(placement, z, xs, ys) < 0, h.shape)
+        inside = np.broadcast_to(_inside(shape, placement, z, xs, ys), h.shape)
         new = inside & ~np.isfinite(h)
         h[new] = z - dz_mm / 2  # the surface lies within the half step below the sample
         if np.isfinite(h).all():
