@@ -174,6 +174,12 @@ def _strict_temp_path(target: Path) -> Path:
 
 def _move_onto(made: Path, target: Path) -> None:
     """Put the checked archive (file or PNG folder) at ``target``."""
+    if made.is_dir() != target.is_dir() and target.exists():
+        raise DlpprepError(
+            f"{target} exists and is not a {'folder' if made.is_dir() else 'file'}",
+            field="output.path",
+            fix="choose another output path",
+        )
     if made.is_dir() and target.is_dir():
         shutil.rmtree(target)
     os.replace(made, target)

@@ -258,9 +258,11 @@ class PlateSetup:
         self.prepare()
         s = self.stats
         n_sup = sum(p["supports"] for p in s["parts"])
+        n_stub = sum(p["stub_supports"] for p in s["parts"])
+        stubs = f", {n_stub} under strut stubs" if n_stub else ""
         lines = [
             f"plate: {len(self.parts)} part(s); resin: parts {s['part_mm3']:.1f} mm³, supports "
-            f"{s['supports_mm3']:.1f} mm³ ({n_sup} pillars), pad {s['pad_mm3']:.1f} mm³ "
+            f"{s['supports_mm3']:.1f} mm³ ({n_sup} pillars{stubs}), pad {s['pad_mm3']:.1f} mm³ "
             f"({self.pad_layers} burn-in layers)"
         ]
         if any(p["boundary"] == "prune" for p in s["parts"]):
