@@ -290,3 +290,27 @@ def test_fade_schedules_by_firmware(fade):
     assert sl1_exposures(fade + 5, 25.0, 2.0, fade, "prusa-sl1") == [
         new.time_s(k) for k in range(fade + 5)
     ]
+
+
+def test_sl1s_pad_gets_the_fade_and_says_so(tmp_path, write_job):
+    """On the current firmware only layer 1 is a burn-in layer: a 0.5 mm pad (10 layers) is not
+    claimed as burn-in; the warning names the key, the estimate follows the firmware."""
+    import json
+
+    job = {
+        "name": "pad",
+        "printer": "prusa-sl1s",
+        "printer_overrides": {"projector": {"resolution_px": [200, 160]}},
+        "object": {"box": {"size_mm": [3, 3, 0.5]}},
+        "base": {"thickness_mm": 0.5, "margin_mm": 0.5},
+        "output": {"path": "pad.sl1s", "format": "sl1"},
+    }
+    r = run_cli("build", write_job(job), "-q", "--no-check", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    text = " ".join(r.stderr.split())
+    assert "exposes only the first 1 layer(s)" in text and "base.thickness_mm" in text
+    with zipfile.ZipFile(tmp_path / "pad.sl1s") as z:
+        info = json.loads(z.read("dlpprep.json"))
+    assert info["exposure"]["schedule"] == "prusa-sl1"
+    assert info["exposure"]["burn_in_layers"] == 1
+    assert [x["exposure_s"] for x in info["layers"][:2]] == [25.0, int(25000 - 23000 / 9) / 1000]
