@@ -187,6 +187,12 @@ def _check(job: ResolvedJob) -> list[str]:
     """Warnings a user should read before printing (never fatal here)."""
     out: list[str] = []
     pr, spec = job.printer, job.spec
+    want = pr.suffix_for(job.format, "")
+    if want and job.output.suffix.lower() != want:
+        out.append(
+            f"the {pr.model} lists only files ending in {want}: name the archive "
+            f"'{job.output.stem}{want}' (output.path or -o)"
+        )
     if spec.layer_um not in pr.build.layer_heights_um:
         out.append(
             f"layer_um {spec.layer_um:g} is not among the printer's layer heights "

@@ -26,12 +26,19 @@ from dlpprep.design import design_scaffold
 from dlpprep.design.architecture import Design
 from dlpprep.errors import PlacementError
 from dlpprep.exposure import ExposurePlan
-from dlpprep.islands import Island, classify_layer, prune_layer, summary_lines
+from dlpprep.islands import (
+    SPECK_PX,
+    Island,
+    classify_layer,
+    prune_layer,
+    summary_lines,
+    unsupported,
+)
 from dlpprep.packing import Footprint, pack
 from dlpprep.placement import Placement, orientation_matrix, place
 from dlpprep.profiles import PrinterProfile
-from dlpprep.slicer import Slicer, SliceSetup, frame_image
-from dlpprep.supports import SupportParams, Supports, plan_supports
+from dlpprep.slicer import ImplicitShape, Slicer, SliceSetup, frame_image
+from dlpprep.supports import SupportParams, Supports, plan_supports, stub_tip
 
 Rect = tuple[int, int, int, int]  # (row0, row1, col0, col1), before mirroring
 
@@ -110,7 +117,15 @@ class PlateSetup:
         return PlateSlicer(self)
 
     def burn_in_plan(self, plan: ExposurePlan) -> tuple[ExposurePlan, list[str]]:
-        """Pad layers are exposed as burn-in layers."""
+        """Pad layers are exposed as burn-in layers (where the firmware lets the job say so)."""
+        slow = plan.firmware_slow_layers
+        if slow is not None and self.pad_layers > slow:
+            note = (
+                f"the {plan.schedule} firmware exposes only the first {slow} layer(s) at the "
+                f"burn-in time; the other {self.pad_layers - slow} of the {self.pad_layers} pad "
+                "layers get the fade (a thinner pad: base.thickness_mm)"
+            )
+            return plan, [note]
         if self.pad_layers > plan.burn_in_layers:
             note = (
                 f"burn-in raised from {plan.burn_in_layers} to {self.pad_layers} layers to "
@@ -122,54 +137,14 @@ class PlateSetup:
     # ------------------------------------------------------------------ the sequential pass
 
     def prepare(self) -> None:
-        """Prune (where asked), find islands and measure volumes, one part window at a time."""
+        """Prune (where asked), support stubs, find islands and measure volumes, one part
+        window at a time."""
         if self.prepared:
             return
         sl = PlateSlicer(self, apply_removed=False)
         px, py = self.printer.pixel_pitch_mm
         voxel = px * py * self.layer_mm
-        n = self.layer_count
-        band = 2.0 * max(px, py, self.layer_mm)
-        parts_stats = []
-        for i, p in enumerate(self.parts):
-            kept_prev = prev = env_prev = None
-            removed = part_px = sup_px = 0
-            z_lo, z_hi = p.setup.placement.lo[2], p.setup.placement.hi[2]
-            sup_top = p.supports.z_max if p.supports is not None else 0.0
-            for k in range(n):
-                z = self.layer_z(k)
-                if k < self.pad_layers or (z > z_hi + self.layer_mm and z > sup_top):
-                    solid = sl.part_mask(i, k) >= 128
-                    prev, env_prev, kept_prev = solid, None, solid
-                    continue
-                lay = sl.part_layers(i, k, envelope=True)
-                solid = lay["solid"] >= 128
-                if p.mode == "prune":
-                    kept = prune_layer(solid, kept_prev if k > 0 else None)
-                    gone = solid & ~kept
-                    if gone.any():
-                        self.removed[(i, k)] = np.flatnonzero(gone).astype(np.int32)
-                        removed += int(np.count_nonzero(gone))
-                    solid = kept_prev = kept
-                env, sdf = lay.get("envelope"), lay.get("sdf")
-                near = None if sdf is None else (np.abs(sdf) <= band)
-                if env is not None and not (z_lo - self.layer_mm <= z <= z_hi + self.layer_mm):
-                    env = None
-                self.islands += classify_layer(k, solid, prev, env, env_prev, near, p.name)
-                sup = lay["support"]
-                sup_px += int(np.count_nonzero(solid & sup))
-                part_px += int(np.count_nonzero(solid & ~sup))
-                prev, env_prev = solid, env
-            parts_stats.append(
-                {
-                    "name": p.name,
-                    "part_mm3": part_px * voxel,
-                    "supports_mm3": sup_px * voxel,
-                    "pruned_mm3": removed * voxel,
-                    "supports": 0 if p.supports is None else len(p.supports),
-                    "boundary": p.mode,
-                }
-            )
+        parts_stats = [self._prepare_part(sl, i, voxel) for i in range(len(self.parts))]
         pad_px = sum((r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in self.pad_rects)
         self.stats = {
             "parts": parts_stats,
@@ -180,14 +155,114 @@ class PlateSetup:
         }
         self.prepared = True
 
+    def _prepare_part(self, sl: PlateSlicer, i: int, voxel: float) -> dict[str, Any]:
+        """The sequential pass over part i's window, bottom to top.
+
+        Layer k is rendered with the supports planned so far; every 8-connected component
+        that would start in mid-air (nothing under it on what layer k−1 kept) and has pixels
+        whose column down to the pad is clear of the object's envelope gets a support tip
+        under its most interior such pixel (:func:`~dlpprep.supports.stub_tip`); the pillar is
+        added to layer k−1, so the component now rests on it. What is still unsupported is
+        pruned (``boundary: prune``) or reported as an island."""
+        p = self.parts[i]
+        kept_prev = prev = env_prev = clear_prev = covered = None
+        removed = part_px = sup_px = 0
+        stub_mm3 = 0.0
+        z_lo, z_hi = p.setup.placement.lo[2], p.setup.placement.hi[2]
+        sup_top = p.supports.z_max if p.supports is not None else 0.0
+        for k in range(self.layer_count):
+            z = self.layer_z(k)
+            if k < self.pad_layers or (z > z_hi + self.layer_mm and z > sup_top):
+                solid = sl.part_mask(i, k) >= 128
+                prev, env_prev, kept_prev = solid, None, solid
+                continue
+            lay = sl.part_layers(i, k, envelope=True)
+            solid = lay["solid"] >= 128
+            ref = kept_prev if p.mode == "prune" else prev
+            if p.supports is not None and ref is not None and covered is not None:
+                tips = self._stub_tips(sl, i, k, solid, ref, ~covered)
+                if tips is not None:
+                    stub_mm3 += tips.volume_mm3()
+                    under = sl.pillar_mask(i, tips, self.layer_z(k - 1), clear_prev)
+                    prev, kept_prev = prev | under, kept_prev | under
+                    sup_top = max(sup_top, p.supports.z_max)
+            if p.mode == "prune":
+                kept = prune_layer(solid, kept_prev if k > 0 else None)
+                gone = solid & ~kept
+                if gone.any():
+                    self.removed[(i, k)] = np.flatnonzero(gone).astype(np.int32)
+                    removed += int(np.count_nonzero(gone))
+                solid = kept_prev = kept
+            env = lay["envelope"]
+            near = lay["near"]
+            if not (z_lo - self.layer_mm <= z <= z_hi + self.layer_mm):
+                env = None
+            self.islands += classify_layer(k, solid, prev, env, env_prev, near, p.name)
+            sup = lay["support"]
+            sup_px += int(np.count_nonzero(solid & sup))
+            part_px += int(np.count_nonzero(solid & ~sup))
+            prev, env_prev, clear_prev = solid, env, lay["clear"]
+            covered = ~lay["clear"] if covered is None else (covered | ~lay["clear"])
+        return {
+            "name": p.name,
+            "part_mm3": part_px * voxel,
+            "supports_mm3": sup_px * voxel + stub_mm3,
+            "pruned_mm3": removed * voxel,
+            "supports": 0 if p.supports is None else len(p.supports),
+            "stub_supports": 0 if p.supports is None else p.supports.count("stub"),
+            "boundary": p.mode,
+        }
+
+    def _stub_min_px(self, p: PlacedPart) -> float:
+        """Smallest component that gets a stub tip: with ``keep`` every island of 3+ pixels
+        (the lattice is kept as designed); with ``prune`` only those at least the tip's
+        cross-section (slivers where a strut meets a tilted wall are pruned instead, for a
+        small fraction of the volume a tip each would cost)."""
+        if p.mode != "prune" or p.supports is None:
+            return float(SPECK_PX)
+        px, py = self.printer.pixel_pitch_mm
+        r = p.supports.params.tip_diameter_mm / 2
+        return max(float(SPECK_PX), math.pi * r * r / (px * py))
+
+    def _stub_tips(self, sl, i, k, solid, ref, open_below) -> Supports | None:
+        """Tips for layer k's components that rest on nothing in ``ref`` and can be reached
+        from the pad (``open_below``); adds them to part i's supports, returns the new ones."""
+        labels, ids = unsupported(solid, ref)
+        if len(ids) == 0:
+            return None
+        xs, ys = sl.window_axes(i)
+        objs = _ndimage().find_objects(labels)
+        sizes = np.bincount(labels.ravel())
+        min_px = self._stub_min_px(self.parts[i])
+        found = [
+            stub_tip(labels, j, objs[j - 1], open_below, xs, ys) for j in ids if sizes[j] >= min_px
+        ]
+        found = [t for t in found if t is not None]
+        if not found:
+            return None
+        p = self.parts[i]
+        z_top = self.layer_z(k) - self.layer_mm / 2  # the bottom of layer k
+        new = p.supports.with_tips([t[0] for t in found], [t[1] for t in found], z_top, "stub")
+        tips = replace(
+            new,
+            x=new.x[len(p.supports) :],
+            y=new.y[len(p.supports) :],
+            z_top=new.z_top[len(p.supports) :],
+            kinds=new.kinds[len(p.supports) :],
+        )
+        p.supports = new
+        return tips
+
     def summary_lines(self) -> list[str]:
         """Build-summary lines: parts, volumes, pruning and classified islands."""
         self.prepare()
         s = self.stats
         n_sup = sum(p["supports"] for p in s["parts"])
+        n_stub = sum(p["stub_supports"] for p in s["parts"])
+        stubs = f", {n_stub} under strut stubs" if n_stub else ""
         lines = [
             f"plate: {len(self.parts)} part(s); resin: parts {s['part_mm3']:.1f} mm³, supports "
-            f"{s['supports_mm3']:.1f} mm³ ({n_sup} pillars), pad {s['pad_mm3']:.1f} mm³ "
+            f"{s['supports_mm3']:.1f} mm³ ({n_sup} pillars{stubs}), pad {s['pad_mm3']:.1f} mm³ "
             f"({self.pad_layers} burn-in layers)"
         ]
         if any(p["boundary"] == "prune" for p in s["parts"]):
@@ -197,8 +272,27 @@ class PlateSetup:
                 f"boundary prune removed {s['pruned_mm3']:.2f} mm³ ({pct:.2f} % of the "
                 "parts) of strut stubs that would start in mid-air"
             )
-        lines += summary_lines(self.islands, layer_offset=0)
+        lines += summary_lines(self.islands, layer_offset=1)
+        lines += self._island_fixes()
         return lines
+
+    def _island_fixes(self) -> list[str]:
+        """For islands of 3+ pixels: the job key that removes each class."""
+        kinds = {i.kind for i in self.islands if i.pixels >= SPECK_PX}
+        modes = {p.mode for p in self.parts}
+        out = []
+        if kinds & {"boundary-stub", "interior"} and "keep" in modes:
+            out.append("  fix: 'boundary: prune' removes the stubs that start in mid-air")
+        if "overhang" in kinds and any(p.supports is None for p in self.parts):
+            out.append(
+                "  fix: 'supports: {enabled: true}' puts tips under the overhangs (with 'base:')"
+            )
+        if kinds and not out:
+            out.append(
+                "  fix: 'boundary: prune' removes what no support tip can reach "
+                "(docs/build-plate.md)"
+            )
+        return out
 
     def info(self) -> dict[str, Any]:
         """The plate's record for dlpprep.json."""
@@ -244,13 +338,59 @@ class PlateSlicer:
     def window(self) -> tuple[int, int, int, int]:
         return self.r0, self.r1, self.c0, self.c1
 
+    def window_axes(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel-centre x and y (build mm) of part i's window."""
+        r0, r1, c0, c1 = self.setup.parts[i].window
+        return (np.arange(c0, c1) + 0.5) * self.px, (np.arange(r0, r1) + 0.5) * self.py
+
+    def pillar_mask(self, i: int, supports: Supports, z: float, clear: np.ndarray) -> np.ndarray:
+        """Pixels of ``supports``' pillars at height z on part i's window, where ``clear``."""
+        xs, ys = self.window_axes(i)
+        return (supports.layer_sdf(z, xs, ys) < 0) & clear
+
+    def _envelope(self, p: PlacedPart, z: float, xs, ys, exact: bool) -> dict[str, np.ndarray]:
+        """The object's section on the window: ``inside``; ``clear`` (outside or within the tip
+        bite of the surface); ``near`` (within the boundary band: an array, or for meshes a
+        function computing it on demand); ``sdf`` when exact.
+
+        Implicit shapes give exact distances cheaply. A mesh's distance is a 2-D distance
+        transform per layer (~0.5 s on a 1600 × 1800 window), so unless ``exact`` is asked
+        for, ``clear`` and ``near`` come from erosion/dilation of its section by squares of the
+        same radii in whole pixels, chessboard metric (the mesh distance is pixel-accurate
+        either way; separable min/max filters cost ~5 ms where a disc erosion costs ~100)."""
+        pl, shape = p.setup.placement, p.setup.shape
+        shape_out = (len(ys), len(xs))
+        band = 2.0 * max(self.px, self.py, self.setup.layer_mm)
+        if exact or isinstance(shape, ImplicitShape):
+            sdf = np.broadcast_to(shape.layer_sdf(pl, z, xs, ys), shape_out)
+            return {
+                "inside": sdf < 0,
+                "clear": sdf >= -self.bite_mm,
+                "near": np.abs(sdf) <= band,
+                "sdf": sdf,
+            }
+        inside = np.broadcast_to(shape.layer_inside(pl, z, xs, ys), shape_out)
+        pitch = min(self.px, self.py)
+        deep = _square_filter(inside, self.bite_mm / pitch, grow=False)
+        n = band / pitch
+
+        memo: list[np.ndarray] = []
+
+        def near() -> np.ndarray:  # only when an island is classified; once per layer
+            if not memo:
+                grown = _square_filter(inside, n, grow=True)
+                memo.append(grown & ~_square_filter(inside, n, grow=False))
+            return memo[0]
+
+        return {"inside": inside, "clear": ~deep, "near": near}
+
     def part_layers(self, i: int, k: int, envelope: bool = False) -> dict[str, np.ndarray]:
         """Part i's window on layer k: ``solid`` uint8 (part ∪ skin ∪ supports ∪ pad),
-        ``support`` bool; with ``envelope``, the object's inside test and its distance."""
+        ``support`` bool; with ``envelope``, the object's section: ``envelope`` (inside),
+        ``clear`` and ``near`` (see :meth:`_envelope`)."""
         s, p, sl = self.setup, self.setup.parts[i], self.slicers[i]
         r0, r1, c0, c1 = p.window
-        xs = (np.arange(c0, c1) + 0.5) * self.px
-        ys = (np.arange(r0, r1) + 0.5) * self.py
+        xs, ys = self.window_axes(i)
         out = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
         sup = np.zeros(out.shape, dtype=bool)
         res: dict[str, np.ndarray] = {"solid": out, "support": sup}
@@ -264,30 +404,37 @@ class PlateSlicer:
         z = s.layer_z(k)
         pl = p.setup.placement
         in_part = pl.lo[2] - s.layer_mm <= z <= pl.hi[2] + s.layer_mm
-        sdf = None
-        need_sdf = (
-            envelope or p.mode == "skin" or (p.supports is not None and z <= p.supports.z_max)
-        )
-        if need_sdf:
-            sdf = np.broadcast_to(p.setup.shape.layer_sdf(pl, z, xs, ys), out.shape)
+        env = None
+        pillars_here = p.supports is not None and z <= p.supports.z_max
+        if envelope or p.mode == "skin" or pillars_here:
+            env = self._envelope(p, z, xs, ys, exact=p.mode == "skin")
         if in_part:
             wm = sl.window_mask(k)
             a, b = sl.r0 - r0, sl.c0 - c0
             view = out[a : a + wm.shape[0], b : b + wm.shape[1]]
             np.maximum(view, wm, out=view)
             if p.mode == "skin":
-                out[self._skin(p, z, xs, ys, sdf)] = 255
-        if p.supports is not None and z <= p.supports.z_max:
-            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & (sdf >= -self.bite_mm)
+                out[self._skin(p, z, xs, ys, env["sdf"])] = 255
+        stubs = None
+        if pillars_here:
+            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & env["clear"]
+            held = p.supports.subset("stub", below_z=z) if self.apply_removed else None
+            if held is not None and len(held):  # under their contacts: clear columns
+                stubs = self.pillar_mask(i, held, z, env["clear"])
             out[pillars] = 255
             sup |= pillars
         if self.apply_removed:
             gone = s.removed.get((i, k))
             if gone is not None:
                 out.flat[gone] = 0
-        if envelope and sdf is not None:
-            res["envelope"] = sdf < 0
-            res["sdf"] = sdf
+            if stubs is not None:  # planned after pruning below them: never pruned away
+                out[stubs] = 255
+        if envelope and env is not None:
+            res["envelope"] = env["inside"]
+            res["clear"] = env["clear"]
+            res["near"] = env["near"]
+            if "sdf" in env:
+                res["sdf"] = env["sdf"]
         return res
 
     def _skin(self, p: PlacedPart, z: float, xs, ys, sdf: np.ndarray) -> np.ndarray:
@@ -332,6 +479,34 @@ class PlateSlicer:
         return frame_image(self.setup.printer, self.window, self.window_mask(k))
 
 
+def _ndimage():
+    """scipy.ndimage, imported on first use (it costs ~0.3 s of every CLI start otherwise)."""
+    from scipy import ndimage
+
+    return ndimage
+
+
+def _square_filter(mask: np.ndarray, radius_px: float, grow: bool) -> np.ndarray:
+    """``mask`` dilated (``grow``) or eroded by a square of half-side ``radius_px`` (at least 1
+    pixel), as separable max/min filters on the mask's bounding box (plus the radius);
+    outside the window counts as outside the object."""
+    nd = _ndimage()
+    r = max(1, int(math.floor(radius_px + 1e-9)))
+    out = np.zeros(mask.shape, dtype=bool)
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    if not len(rows):
+        return out
+    box = np.s_[
+        max(0, rows[0] - r) : rows[-1] + r + 1,
+        max(0, cols[0] - r) : cols[-1] + r + 1,
+    ]
+    f = nd.maximum_filter1d if grow else nd.minimum_filter1d
+    m = mask[box].astype(np.uint8)
+    m = f(f(m, 2 * r + 1, axis=0, mode="constant", cval=0), 2 * r + 1, axis=1, mode="constant")
+    out[box] = m.astype(bool)
+    return out
+
+
 # ---------------------------------------------------------------------- from the job file
 
 
@@ -357,7 +532,6 @@ def plate_setup(
     spec: Any, base_dir: Path, printer: PrinterProfile
 ) -> tuple[PlateSetup, Design | None]:
     """Place every copy of every part, plan supports and pads; every check before slicing."""
-    from dlpprep.build import shape_from_spec  # the one place objects become shapes
     from dlpprep.job import PartSpec
 
     ix, iy = printer.image_extent_mm
@@ -377,6 +551,64 @@ def plate_setup(
     z0 = pad_layers * layer_mm + (sup.height_mm if sup else 0.0)
     margin = base.margin_mm if base and not base.shared else 0.0
     top_mode = boundary_mode(spec.boundary)
+
+    resolved, footprints = _resolve_entries(entries, base_dir, margin)
+    if len(footprints) == 1 and footprints[0].centre_mm is None:
+        centres = [(area[0] / 2.0, area[1] / 2.0)]
+        if footprints[0].width_mm > area[0] or footprints[0].depth_mm > area[1]:
+            centres = pack(footprints, area, spec.packing.gap_mm)  # raises, naming it
+    else:
+        centres = pack(footprints, area, spec.packing.gap_mm)
+
+    parts: list[PlacedPart] = []
+    pad_rects: list[Rect] = []
+    it = iter(zip(footprints, centres, strict=True))
+    for e, _label, design, shape, rotation, lo, hi in resolved:
+        mode, skin_mm = boundary_mode(e.boundary) if e.boundary is not None else top_mode
+        base_supports: Supports | None = None
+        first: Placement | None = None
+        for _c in range(e.copies):
+            fp, centre = next(it)
+            pl = place(lo, hi, rotation, area, printer.build.max_height_mm - z0, centre)
+            pl = _lift(pl, z0)
+            setup = _copy_setup(spec, printer, e, shape, pl, design)
+            supports = None
+            if sup is not None:
+                if base_supports is None or setup.frame == "machine":  # machine: per copy
+                    supports = _plan(sup, shape, pl, pad_layers * layer_mm, layer_mm, setup)
+                    if base_supports is None:
+                        base_supports, first = supports, pl
+                else:  # the lattice moves with the copy: the same contacts, translated
+                    d = pl.translation - first.translation
+                    supports = replace(
+                        base_supports, x=base_supports.x + d[0], y=base_supports.y + d[1]
+                    )
+            x0, y0 = pl.lo[0] - margin, pl.lo[1] - margin
+            x1, y1 = pl.hi[0] + margin, pl.hi[1] + margin
+            if base and not base.shared:
+                pad_rects.append(_px_rect(x0, x1, y0, y1, printer))
+            g = max(0.0, (sup.diameter_mm / 2 if sup else 0.0) - margin)  # pillars past the pad
+            window = _px_rect(x0 - g, x1 + g, y0 - g, y1 + g, printer, 1)
+            parts.append(PlacedPart(fp.name, setup, mode, skin_mm, supports, window))
+    if base and base.shared:
+        pad_rects.append(_shared_pad_rect(parts, base.margin_mm, area, printer))
+    designs = [p.setup.design for p in parts]
+    common = designs[0] if all(d == designs[0] for d in designs) else None
+    plate = PlateSetup(
+        printer,
+        layer_mm,
+        parts,
+        pad_layers,
+        pad_rects,
+        spec.slicing.antialias,
+        sup.angle_deg if sup else 30.0,
+    )
+    return plate, common
+
+
+def _resolve_entries(entries, base_dir: Path, margin: float) -> tuple[list, list[Footprint]]:
+    """Design, shape, rotation and rotated bounds of each entry; one footprint per copy."""
+    from dlpprep.build import shape_from_spec  # the one place objects become shapes
 
     resolved = []
     footprints: list[Footprint] = []
@@ -401,114 +633,52 @@ def plate_setup(
                     tuple(e.position_mm) if e.position_mm else None,
                 )
             )
-    if len(footprints) == 1 and footprints[0].centre_mm is None:
-        centres = [(area[0] / 2.0, area[1] / 2.0)]
-        if footprints[0].width_mm > area[0] or footprints[0].depth_mm > area[1]:
-            centres = pack(footprints, area, spec.packing.gap_mm)  # raises, naming it
-    else:
-        centres = pack(footprints, area, spec.packing.gap_mm)
+    return resolved, footprints
 
-    parts: list[PlacedPart] = []
-    pad_rects: list[Rect] = []
-    it = iter(zip(footprints, centres, strict=True))
-    for e, _label, design, shape, rotation, lo, hi in resolved:
-        mode, skin_mm = boundary_mode(e.boundary) if e.boundary is not None else top_mode
-        base_supports: Supports | None = None
-        first: Placement | None = None
-        for _c in range(e.copies):
-            fp, centre = next(it)
-            pl = place(lo, hi, rotation, area, printer.build.max_height_mm - z0, centre)
-            pl = _lift(pl, z0)
-            sc = e.scaffold
-            skin = {}  # a scaffold's own skin (dlpprep.design.skin), where the job gives one
-            if sc is not None and getattr(sc, "skin_um", None):
-                skin = {"skin_mm": sc.skin_um / 1000.0, "skin_faces": tuple(sc.skin_faces)}
-            setup = SliceSetup(
-                printer=printer,
-                shape=shape,
-                placement=pl,
-                layer_mm=layer_mm,
-                design=design,
-                frame=sc.frame if sc else "part",
-                origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
-                antialias=spec.slicing.antialias,
-                supersample=spec.slicing.supersample,
-                **skin,
-            )
-            supports = None
-            if sup is not None:
-                if base_supports is None:
-                    params = SupportParams(
-                        sup.tip_diameter_mm,
-                        sup.diameter_mm,
-                        sup.angle_deg,
-                        sup.spacing_mm,
-                        sup.height_mm,
-                        sup.tip_length_mm,
-                    )
-                    base_supports = plan_supports(
-                        shape,
-                        pl,
-                        params,
-                        pad_layers * layer_mm,
-                        layer_mm,
-                        design,
-                        setup.frame,
-                        setup.origin_mm,
-                    )
-                    first = pl
-                    supports = base_supports
-                elif setup.frame == "machine":  # the lattice differs per copy: plan afresh
-                    supports = plan_supports(
-                        shape,
-                        pl,
-                        base_supports.params,
-                        pad_layers * layer_mm,
-                        layer_mm,
-                        design,
-                        setup.frame,
-                        setup.origin_mm,
-                    )
-                else:
-                    assert first is not None
-                    d = pl.translation - first.translation
-                    supports = replace(
-                        base_supports, x=base_supports.x + d[0], y=base_supports.y + d[1]
-                    )
-            x0, y0 = pl.lo[0] - margin, pl.lo[1] - margin
-            x1, y1 = pl.hi[0] + margin, pl.hi[1] + margin
-            if base and not base.shared:
-                pad_rects.append(_px_rect(x0, x1, y0, y1, printer))
-            r = sup.diameter_mm / 2 if sup else 0.0
-            window = _px_rect(
-                min(x0, pl.lo[0] - r),
-                max(x1, pl.hi[0] + r),
-                min(y0, pl.lo[1] - r),
-                max(y1, pl.hi[1] + r),
-                printer,
-                1,
-            )
-            parts.append(PlacedPart(fp.name, setup, mode, skin_mm, supports, window))
-    if base and base.shared:
-        m = base.margin_mm
-        lo = np.min([p.setup.placement.lo for p in parts], axis=0)
-        hi = np.max([p.setup.placement.hi for p in parts], axis=0)
-        if lo[0] - m < 0 or lo[1] - m < 0 or hi[0] + m > area[0] or hi[1] + m > area[1]:
-            raise PlacementError(
-                f"the shared pad ({m:g} mm around all parts) reaches outside the build area",
-                field="base.margin_mm",
-                fix="reduce the margin or print fewer parts",
-            )
-        pad_rects.append(_px_rect(lo[0] - m, hi[0] + m, lo[1] - m, hi[1] + m, printer))
-    designs = [p.setup.design for p in parts]
-    common = designs[0] if all(d == designs[0] for d in designs) else None
-    plate = PlateSetup(
-        printer,
-        layer_mm,
-        parts,
-        pad_layers,
-        pad_rects,
-        spec.slicing.antialias,
-        sup.angle_deg if sup else 30.0,
+
+def _copy_setup(spec, printer: PrinterProfile, e, shape, pl: Placement, design) -> SliceSetup:
+    """The single-part slice setup of one placed copy."""
+    sc = e.scaffold
+    skin = {}  # a scaffold's own skin (dlpprep.design.skin), where the job gives one
+    if sc is not None and getattr(sc, "skin_um", None):
+        skin = {"skin_mm": sc.skin_um / 1000.0, "skin_faces": tuple(sc.skin_faces)}
+    return SliceSetup(
+        printer=printer,
+        shape=shape,
+        placement=pl,
+        layer_mm=spec.layer_um / 1000.0,
+        design=design,
+        frame=sc.frame if sc else "part",
+        origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
+        antialias=spec.slicing.antialias,
+        supersample=spec.slicing.supersample,
+        **skin,
     )
-    return plate, common
+
+
+def _plan(sup, shape, pl: Placement, z_base: float, layer_mm: float, setup) -> Supports:
+    """Envelope contacts of one copy (stub tips follow in :meth:`PlateSetup.prepare`)."""
+    params = SupportParams(
+        sup.tip_diameter_mm,
+        sup.diameter_mm,
+        sup.angle_deg,
+        sup.spacing_mm,
+        sup.height_mm,
+        sup.tip_length_mm,
+    )
+    return plan_supports(
+        shape, pl, params, z_base, layer_mm, setup.design, setup.frame, setup.origin_mm
+    )
+
+
+def _shared_pad_rect(parts: list[PlacedPart], m: float, area, printer: PrinterProfile) -> Rect:
+    """One pad ``m`` mm around all parts, inside the build area."""
+    lo = np.min([p.setup.placement.lo for p in parts], axis=0)
+    hi = np.max([p.setup.placement.hi for p in parts], axis=0)
+    if lo[0] - m < 0 or lo[1] - m < 0 or hi[0] + m > area[0] or hi[1] + m > area[1]:
+        raise PlacementError(
+            f"the shared pad ({m:g} mm around all parts) reaches outside the build area",
+            field="base.margin_mm",
+            fix="reduce the margin or print fewer parts",
+        )
+    return _px_rect(lo[0] - m, hi[0] + m, lo[1] - m, hi[1] + m, printer)

@@ -16,7 +16,7 @@ it is clipped to outside the object and combined with the part by ``min`` (union
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -50,10 +50,32 @@ class Supports:
     z_top: np.ndarray
     z_base: float
     params: SupportParams
-    kinds: np.ndarray  # "lowest" or "overhang" per pillar
+    kinds: np.ndarray  # "lowest", "overhang" or "stub" per pillar
 
     def __len__(self) -> int:
         return len(self.x)
+
+    def count(self, kind: str) -> int:
+        """Pillars of one kind."""
+        return int(np.count_nonzero(self.kinds == kind))
+
+    def subset(self, kind: str, below_z: float | None = None) -> Supports:
+        """The pillars of one kind (with contacts at or above ``below_z`` when given)."""
+        m = self.kinds == kind
+        if below_z is not None:
+            m &= self.z_top >= below_z
+        return replace(self, x=self.x[m], y=self.y[m], z_top=self.z_top[m], kinds=self.kinds[m])
+
+    def with_tips(self, x, y, z_top: float, kind: str) -> Supports:
+        """These pillars plus tips at (x[i], y[i]) with contacts at ``z_top`` (mm)."""
+        n = len(x)
+        return replace(
+            self,
+            x=np.concatenate([self.x, np.asarray(x, dtype=float)]),
+            y=np.concatenate([self.y, np.asarray(y, dtype=float)]),
+            z_top=np.concatenate([self.z_top, np.full(n, float(z_top))]),
+            kinds=np.concatenate([self.kinds, np.array([kind] * n, dtype=object)]),
+        )
 
     @property
     def z_max(self) -> float:
@@ -69,25 +91,29 @@ class Supports:
         return np.where(active, r, 0.0)
 
     def layer_sdf(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        """Planar signed distance of the union of pillars at height z on the grid (mm)."""
+        """Planar signed distance of the union of pillars at height z on the grid (mm): exact
+        within a pixel or more around each disc, ``inf`` further away. All pillars at once:
+        one stamp of pixel offsets per pillar, merged with ``np.minimum.at``."""
         out = np.full((len(ys), len(xs)), np.inf, dtype=np.float32)
         r = self.radius(z)
-        if not len(xs) or not len(ys):
+        on = np.flatnonzero(r > 0)
+        if not len(xs) or not len(ys) or not len(on):
             return out
         px = float(xs[1] - xs[0]) if len(xs) > 1 else 1.0
         py = float(ys[1] - ys[0]) if len(ys) > 1 else 1.0
-        for i in np.flatnonzero(r > 0):
-            ri = r[i]
-            j0 = max(0, int(math.floor((self.x[i] - ri - xs[0]) / px)) - 1)
-            j1 = min(len(xs), int(math.ceil((self.x[i] + ri - xs[0]) / px)) + 2)
-            i0 = max(0, int(math.floor((self.y[i] - ri - ys[0]) / py)) - 1)
-            i1 = min(len(ys), int(math.ceil((self.y[i] + ri - ys[0]) / py)) + 2)
-            if j0 >= j1 or i0 >= i1:
-                continue
-            dx = (xs[j0:j1] - self.x[i])[None, :]
-            dy = (ys[i0:i1] - self.y[i])[:, None]
-            d = (np.sqrt(dx * dx + dy * dy) - ri).astype(np.float32)
-            np.minimum(out[i0:i1, j0:j1], d, out=out[i0:i1, j0:j1])
+        rmax = float(r[on].max())
+        hx, hy = int(math.ceil(rmax / px)) + 1, int(math.ceil(rmax / py)) + 1
+        cx = np.floor((self.x[on] - xs[0]) / px).astype(np.int64)
+        cy = np.floor((self.y[on] - ys[0]) / py).astype(np.int64)
+        jj = cx[:, None, None] + np.arange(-hx, hx + 2)[None, None, :]
+        ii = cy[:, None, None] + np.arange(-hy, hy + 2)[None, :, None]
+        jj, ii = np.broadcast_arrays(jj, ii)
+        ok = (jj >= 0) & (jj < len(xs)) & (ii >= 0) & (ii < len(ys))
+        jc, ic = np.clip(jj, 0, len(xs) - 1), np.clip(ii, 0, len(ys) - 1)
+        dx = xs[jc] - self.x[on][:, None, None]
+        dy = ys[ic] - self.y[on][:, None, None]
+        d = (np.sqrt(dx * dx + dy * dy) - r[on][:, None, None]).astype(np.float32)
+        np.minimum.at(out, (ic[ok], jc[ok]), d[ok])
         return out
 
     def volume_mm3(self) -> float:
@@ -105,14 +131,23 @@ class Supports:
     def to_dict(self) -> dict:
         return {
             "count": len(self),
-            "lowest_points": int(np.count_nonzero(self.kinds == "lowest")),
-            "overhangs": int(np.count_nonzero(self.kinds == "overhang")),
+            "lowest_points": self.count("lowest"),
+            "overhangs": self.count("overhang"),
+            "stubs": self.count("stub"),
             "base_z_mm": round(self.z_base, 6),
             "contacts_mm": [
                 [round(float(a), 4), round(float(b), 4), round(float(c), 4)]
                 for a, b, c in zip(self.x, self.y, self.z_top, strict=True)
             ],
         }
+
+
+def _inside(shape, placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """The envelope's inside test on a grid, without distances where the shape offers it (a
+    mesh's distance is a 2-D distance transform per call)."""
+    if hasattr(shape, "layer_inside"):
+        return shape.layer_inside(placement, z, xs, ys)
+    return shape.layer_sdf(placement, z, xs, ys) < 0
 
 
 def underside_height_map(shape, placement: Placement, grid_mm: float, dz_mm: float):
@@ -126,7 +161,7 @@ def underside_height_map(shape, placement: Placement, grid_mm: float, dz_mm: flo
     h = np.full((ny, nx), np.inf)
     z = lo[2] + dz_mm / 2
     while z < hi[2]:
-        inside = np.broadcast_to(shape.layer_sdf(placement, z, xs, ys) < 0, h.shape)
+        inside = np.broadcast_to(_inside(shape, placement, z, xs, ys), h.shape)
         new = inside & ~np.isfinite(h)
         h[new] = z - dz_mm / 2  # the surface lies within the half step below the sample
         if np.isfinite(h).all():
@@ -215,3 +250,26 @@ def plan_supports(
         params,
         np.array([p[3] for p in picks], dtype=object),
     )
+
+
+def stub_tip(
+    labels: np.ndarray,
+    label: int,
+    sl: tuple[slice, slice],
+    open_below: np.ndarray,
+    xs: np.ndarray,
+    ys: np.ndarray,
+) -> tuple[float, float] | None:
+    """Where a tip goes under component ``label`` of a layer that would start in mid-air:
+    the pixel centre (build mm) of its pixels whose column down to the pad is clear of the
+    object (``open_below``) that lies deepest inside the component (largest distance to its
+    edge, so the tip's disc covers most of it); None when no pixel of it can be reached.
+    ``sl``: the component's bounding slices (``scipy.ndimage.find_objects``)."""
+    nd = _ndimage()
+    comp = labels[sl] == label
+    reach = comp & open_below[sl]
+    if not reach.any():
+        return None
+    depth = nd.distance_transform_cdt(np.pad(comp, 1), metric="chessboard")[1:-1, 1:-1]
+    r, c = np.unravel_index(int(np.argmax(np.where(reach, depth, -1))), comp.shape)
+    return float(xs[c + sl[1].start]), float(ys[r + sl[0].start])

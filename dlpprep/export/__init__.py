@@ -62,9 +62,10 @@ def format_for_path(path: Path | None, fmt: str | None, default: str, field: str
     return chosen
 
 
-def with_suffix_for(path: Path, fmt: str) -> Path:
-    """``path`` with the format's extension added when it has none (``part`` → ``part.zip``)."""
-    suffix = WRITERS[fmt].suffix
+def with_suffix_for(path: Path, fmt: str, suffix: str | None = None) -> Path:
+    """``path`` with the format's extension (or ``suffix``, the printer's own, e.g. ``.sl1s``)
+    added when it has none (``part`` → ``part.zip``)."""
+    suffix = WRITERS[fmt].suffix if suffix is None else suffix
     return path.with_name(path.name + suffix) if suffix and not path.suffix else path
 
 
@@ -89,9 +90,10 @@ def output_target(
                 field=where,
                 fix=f"give a file name such as part{WRITERS[fmt].suffix}",
             )
+    suffix = printer.suffix_for(fmt, WRITERS[fmt].suffix)  # the profile owns its extension
     if out is None:
-        return Path.cwd() / (safe_file_stem(spec.name) + WRITERS[fmt].suffix), fmt
-    return with_suffix_for(out, fmt), fmt
+        return Path.cwd() / (safe_file_stem(spec.name) + suffix), fmt
+    return with_suffix_for(out, fmt, suffix), fmt
 
 
 def _choices() -> str:

@@ -47,21 +47,27 @@ class PngFolderWriter(ChituboxZipWriter):
         marker = {"tool": "dlpprep", "version": __version__, "format": self.format}
         (self.tmp / FOLDER_MARKER).write_text(json.dumps(marker) + "\n", encoding="ascii")
         self.tmp.chmod(0o755)
-        aside = _move_aside(self.path)
-        try:
-            os.rename(self.tmp, self.path)  # onto an empty folder or a new name
-        except BaseException:
-            if aside is not None:
-                os.rename(aside, self.path)
-            raise
+        move_folder_onto(self.tmp, self.path)
         TEMPORARIES.keep(self.tmp)
-        if aside is not None:
-            _remove_dlpprep_folder(aside)
         keep_output(self.path)
         return self.path
 
     def abort(self) -> None:
         remove_made_tree(self.tmp)
+
+
+def move_folder_onto(made: Path, target: Path) -> None:
+    """Rename the finished folder ``made`` to ``target``, replacing an empty folder or one dlpprep
+    wrote there (set aside first, its files then removed one by one)."""
+    aside = _move_aside(target)
+    try:
+        os.rename(made, target)  # onto an empty folder or a new name
+    except BaseException:
+        if aside is not None:
+            os.rename(aside, target)
+        raise
+    if aside is not None:
+        _remove_dlpprep_folder(aside)
 
 
 def _move_aside(path: Path) -> Path | None:
