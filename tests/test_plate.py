@@ -165,8 +165,9 @@ def test_strict_refusal_leaves_no_archive_and_keeps_the_previous_one(tmp_path):
     """--strict on a job with islands: exit 2, the warnings name the job keys that fix them,
     nothing of this run is left and a file already at the output path is untouched."""
     job = _job(tmp_path, boundary="keep", supports=False, copies=1, name="loose")
-    before = b"an earlier archive the user keeps"
-    (tmp_path / "loose.zip").write_bytes(before)
+    r = run_cli("build", str(job), "-q", "-j", "2", cwd=tmp_path)  # an earlier dlpprep archive
+    assert r.returncode == 0, r.stderr
+    before = (tmp_path / "loose.zip").read_bytes()
     r = run_cli("build", str(job), "-q", "-j", "2", "--strict", cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
