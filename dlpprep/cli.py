@@ -25,7 +25,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "measure": ("dlpprep.design.measure_cli", "measure"),
     "upload": ("dlpprep.printer.cli", "upload"),
     "print": ("dlpprep.printer.cli", "print_job"),
-    "mock-printer": ("dlpprep.printer.cli", "mock_printer"),
+    "mock-printer": ("dlpprep.sim.cli", "mock_printer"),
 }
 
 

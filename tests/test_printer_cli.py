@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from dlpprep.printer.mock import MockPrinter
-from dlpprep.printer.synthetic import write_archive
+from dlpprep.sim.mock import MockPrinter
+from dlpprep.sim.synthetic import write_archive
 
 DLPPREP = [sys.executable, "-m", "dlpprep"]
 
@@ -130,3 +130,9 @@ def test_mock_printer_command_prints_its_port(tmp_path):
         _, err = p.communicate(timeout=10)
     assert p.returncode == 0, err
     assert "1 exposures" in err and (tmp_path / "log.json").exists()
+
+
+def test_bad_fault_seed_exits_2_with_one_line():
+    r = run("mock-printer", "--faults", "seed=abc")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip() == "error: --faults seed: 'abc' is not an integer (e.g. seed=7)"

@@ -10,11 +10,11 @@ import pytest
 from dlpprep.errors import PrinterError
 from dlpprep.printer.gcode import read_archive
 from dlpprep.printer.job import PrintRunner, run_stored
-from dlpprep.printer.mock import MockPrinter
 from dlpprep.printer.session import connect
-from dlpprep.printer.synthetic import write_archive
 from dlpprep.printer.upload import upload
 from dlpprep.profiles import load_printer
+from dlpprep.sim.mock import MockPrinter
+from dlpprep.sim.synthetic import write_archive
 
 FAST = {"serial": {"timeout_s": 0.3}}
 

@@ -1,8 +1,9 @@
 """Read a job archive's ``run.gcode`` into start, per-layer and end command lists.
 
-The printer driver streams archives, not designs (DESIGN.md §1), so this is the only place that
-knows the ChiTuBox-style layout: ``;key:value`` header, ``;START_GCODE_BEGIN … ;START_GCODE_END``,
-then per layer ``;LAYER_START:k`` … ``;LAYER_END``, then ``;END_GCODE_BEGIN … ;END_GCODE_END``.
+The printer driver streams archives, not designs (docs/architecture.md), so this is the only
+place that knows the ChiTuBox-style layout: ``;key:value`` header,
+``;START_GCODE_BEGIN … ;START_GCODE_END``, then per layer ``;LAYER_START:k`` … ``;LAYER_END``,
+then ``;END_GCODE_BEGIN … ;END_GCODE_END``.
 Keeping the layers apart is what lets the runner wait per layer and resume from layer K.
 """
 

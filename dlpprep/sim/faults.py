@@ -90,7 +90,12 @@ class Faults:
                     msg = f"'{secs}' is not seconds"
                     raise DlpprepError(msg, field=f"--faults {key}") from None
             elif key == "seed":
-                kw["seed"] = int(value)
+                try:
+                    kw["seed"] = int(value)
+                except ValueError:
+                    raise DlpprepError(
+                        f"'{value}' is not an integer", field="--faults seed", fix="e.g. seed=7"
+                    ) from None
             else:
                 kw[key.replace("-", "_")] = _size(value, key)
         return cls(**kw)  # type: ignore[arg-type]

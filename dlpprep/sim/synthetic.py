@@ -1,6 +1,6 @@
 """Small ChiTuBox-style job archives for dry runs against the mock printer (and the tests).
 
-Same layout as ``dlpprep build --format zip`` writes (DESIGN.md §5), with tiny 8×8 layer images,
+Same layout as ``dlpprep build --format zip`` writes (docs/formats.md), with tiny 8×8 layer images,
 so the printer link can be exercised without slicing anything.
 """
 

@@ -6,7 +6,7 @@ numbers, both resend styles), YMODEM receive into a storage folder, and the G-co
 ``M400``, ``M20``/``M23``/``M24``/``M27``). It records what a print would have done: Z positions,
 light on/off with durations, images shown, files stored. Its clock can run fast (``time_scale``)
 so a 200-layer print with 30 s exposures takes well under a second; recorded times are printer
-time. Faults (:mod:`dlpprep.printer.faults`) are injected on request.
+time. Faults (:mod:`dlpprep.sim.faults`) are injected on request.
 
 The pty is opened raw; the mock greets (``start``) only once a host has the port open, and it
 notices a host that closes the port (light off, partial upload discarded), as a real printer
@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from dlpprep.printer.faults import Every, Faults
 from dlpprep.printer.protocol import command_word, dwell_s, param, parse_line
 from dlpprep.printer.ymodem import YmodemError, YmodemReceiver
+from dlpprep.sim.faults import Every, Faults
 
 FIRMWARE = (
     "FIRMWARE_NAME:dlpprep-mock 1.0 (Marlin-compatible) SOURCE_CODE_URL:local "
