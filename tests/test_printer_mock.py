@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import math
 from pathlib import Path
 
 import pytest
@@ -54,14 +55,17 @@ def test_5mb_upload_through_flipped_bits_and_dropped_bytes(archives, tmp_path):
         print(res.summary(), m.stats)
 
 
-def check_layers(m: MockPrinter, job, first: int = 1, slack: float = 0.1) -> None:
+def check_layers(m: MockPrinter, job, first: int = 1) -> None:
     layers = job.layers[first - 1 :]
     ex = m.exposures
     assert [e.image for e in ex] == [layer.image for layer in layers]  # each exactly once
     for e, layer in zip(ex, layers, strict=True):
         assert e.z == pytest.approx(layer.z, abs=1e-6)
-        # printer time: the dwell plus the real latency of the next line (well under 0.1 s)
-        assert layer.exposure_s <= e.duration < layer.exposure_s + slack
+        # printer time: the dwell, within 2 %, plus the idle gaps between the 0.25 s pieces:
+        # on a clock 1e5 times fast a piece takes 2.5 us, so each gap is the host's whole
+        # round trip (real time, ~1-6 ms); at real speed the queued next piece hides it
+        pieces = math.ceil(layer.exposure_s / 0.25)
+        assert layer.exposure_s <= e.duration < layer.exposure_s * 1.02 + pieces * 0.01
     assert not m.light_on
     assert not any(ev.data.get("light") for ev in m.events if ev.kind == "z")  # no move lit
 
@@ -98,11 +102,10 @@ def test_lost_oks_and_delays_are_recovered(archives, tmp_path):
         finally:
             s.close()
         assert m.stats["dropped_oks"] >= 3
-        assert s.link.stats.timeouts >= m.stats["dropped_oks"] - 1
-        # a lost ok of the light-on line lengthens that exposure by up to the host timeout:
-        # the exposure is timed by the host's lines, one in flight
-        # (+ 0.25 s once, while the link learns whether this firmware sends ok after Resend)
-        check_layers(m, job, slack=0.2 + 0.25 + 0.1)
+        # one probe answers for every line in doubt; lost oks inside an exposure cost nothing
+        # there (the next 0.4 s piece is already queued), so at most one timeout per lost ok
+        assert 1 <= s.link.stats.timeouts <= m.stats["dropped_oks"]
+        check_layers(m, job)
 
 
 def test_pulled_cable_mid_upload(archives, tmp_path):
@@ -121,7 +124,7 @@ def test_pulled_cable_mid_upload(archives, tmp_path):
 
 def test_pulled_cable_mid_print_turns_light_off(archives, tmp_path):
     job = read_archive(archives["job200"])
-    with MockPrinter(tmp_path, "disconnect-lines=503", time_scale=1e5) as m:
+    with MockPrinter(tmp_path, "disconnect-lines=2000", time_scale=1e5) as m:
         s = connect(m.port, serial_cfg())
         runner = PrintRunner(s.link, job)
         with pytest.raises(PrinterError, match="connection to the printer lost") as e:
@@ -130,7 +133,8 @@ def test_pulled_cable_mid_print_turns_light_off(archives, tmp_path):
         assert "could not turn the light off" in str(e.value)  # the host says so honestly
         assert m.wait_disconnected()
         assert not m.light_on
-        assert 50 < runner.layers_done < 70
+        # 2 burn-in layers of 240 pieces, then ~128 lines a layer: the cable goes in layer ~14
+        assert 8 < runner.layers_done < 20
 
 
 def test_host_loss_with_light_on_switches_it_off(archives, tmp_path):

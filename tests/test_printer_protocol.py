@@ -182,8 +182,9 @@ def test_lost_ok_is_reprovoked_without_executing_twice():
     for c in CMDS:
         link.send(c)
     link.drain()
-    assert m.executed == CMDS  # the duplicate was rejected by its line number, not executed
-    assert link.stats.timeouts == 3
+    # each lost ok costs one timeout and one M105 probe, never a second execution
+    assert [c for c in m.executed if c != "M105"] == CMDS
+    assert link.stats.timeouts == 3 and m.executed.count("M105") == 3
 
 
 def test_window_of_four_still_in_order():

@@ -8,14 +8,16 @@ lift the platform by the profile's lift distance, before the error is reported.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from dlpprep.errors import DlpprepError, PrinterError
 from dlpprep.printer.gcode import GcodeJob, Layer
-from dlpprep.printer.protocol import MarlinLink, command_word, param
+from dlpprep.printer.protocol import MarlinLink, StopRequested, command_word, dwell_s, param
 
 log = logging.getLogger("dlpprep.printer")
 
@@ -28,8 +30,47 @@ class PrintResult:
     completed: bool
 
 
+class PrintStopped(PrinterError):
+    """The print was stopped on request (a signal); the message says what was made safe."""
+
+    def __init__(self, message: str, signal_name: str):
+        super().__init__(message)
+        self.signal_name = signal_name
+
+
+MAX_DWELL_MS = 250  # light-on waits are cut into pieces this long (3 in flight: 0.75 s stop)
+
+
+def is_light_on(cmd: str) -> bool:
+    """``M106`` with ``S`` > 0 (or no ``S``): the projector goes on."""
+    if command_word(cmd) != "M106":
+        return False
+    s = param(cmd, "S")
+    return s is None or s > 0
+
+
+def is_light_off(cmd: str) -> bool:
+    """``M106 S0`` or ``M107``: the projector goes off."""
+    return command_word(cmd) == "M107" or (command_word(cmd) == "M106" and not is_light_on(cmd))
+
+
+def dwell_chunks(cmd: str, max_ms: int = MAX_DWELL_MS) -> list[str]:
+    """``G4 P<ms>`` split into waits of at most ``max_ms`` (same total, whole milliseconds)."""
+    total = round(dwell_s(cmd) * 1000)
+    if total <= max_ms:
+        return [cmd]
+    pieces = [max_ms] * (total // max_ms) + ([total % max_ms] if total % max_ms else [])
+    return [f"G4 P{p}" for p in pieces]
+
+
 class PrintRunner:
-    """Stream ``job`` through ``link`` one layer at a time, each closed by ``M400`` + ``ok``."""
+    """Stream ``job`` through ``link`` one layer at a time, each closed by ``M400`` + ``ok``.
+
+    While the light is on, each ``G4`` goes out in pieces of at most 0.25 s, three lines in
+    flight (:meth:`MarlinLink.pipelined`), so the printer times the exposure without gaps and
+    a stop (:meth:`request_stop`, from a signal handler) reaches the printer's queue within
+    one 50 ms poll: its ``M106 S0`` runs after at most three pieces (0.75 s).
+    """
 
     def __init__(
         self,
@@ -50,6 +91,14 @@ class PrintRunner:
         self.z: float | None = None
         self.layers_done = 0
         self.stop_report = ""
+        self._stop = threading.Event()
+        self._pipe: contextlib.AbstractContextManager[None] | None = None
+        self.stop_signal = ""
+
+    def request_stop(self, signal_name: str = "SIGINT") -> None:
+        """Ask the print to stop safely (safe to call from a signal handler)."""
+        self.stop_signal = self.stop_signal or signal_name
+        self._stop.set()
 
     def _send(self, cmd: str) -> None:
         if command_word(cmd) in ("G0", "G1"):
@@ -58,16 +107,35 @@ class PrintRunner:
                 self.z = z
         self.link.send(cmd)
 
+    def _run_layer(self, layer: Layer) -> None:
+        light = False
+        for cmd in layer.commands:
+            if is_light_on(cmd) and not light:
+                light = True
+                self.link.drain()  # the exposure starts from an idle printer
+                self._pipe = self.link.pipelined(3)
+                self._pipe.__enter__()
+            if light and command_word(cmd) == "G4":
+                for piece in dwell_chunks(cmd):
+                    self._send(piece)
+                continue
+            self._send(cmd)
+            if light and is_light_off(cmd):
+                light = False
+                self._end_pipe()
+
+    def _end_pipe(self) -> None:
+        if self._pipe is not None:
+            pipe, self._pipe = self._pipe, None
+            pipe.__exit__(None, None, None)
+
     def run(self, resume_from_layer: int = 1) -> PrintResult:
         """Print layers ``resume_from_layer`` (1-based) to the last; safe stop on any failure."""
         total = len(self.job.layers)
-        if not 1 <= resume_from_layer <= total:
-            raise DlpprepError(
-                f"layer {resume_from_layer} does not exist (the job has 1..{total})",
-                field="--resume-from-layer",
-            )
+        check_resume(resume_from_layer, total)
         t0 = time.monotonic()
         self.layers_done = resume_from_layer - 1
+        self.link.should_stop = self._stop.is_set
         try:
             for cmd in self.job.start:
                 if resume_from_layer > 1 and command_word(cmd) == "G28":
@@ -75,8 +143,7 @@ class PrintRunner:
                 self._send(cmd)
             self.link.drain()
             for layer in self.job.layers[resume_from_layer - 1 :]:
-                for cmd in layer.commands:
-                    self._send(cmd)
+                self._run_layer(layer)
                 self.link.command("M400")  # the layer is finished when this is acknowledged
                 self.layers_done = layer.number
                 if self.on_layer:
@@ -84,17 +151,30 @@ class PrintRunner:
             for cmd in self.job.end:
                 self._send(cmd)
             self.link.command("M400")
+        except StopRequested:
+            self._end_pipe()
+            self.stop_report = self.safe_stop()
+            k = self.layers_done + 1
+            raise PrintStopped(
+                f"print stopped by {self.stop_signal} during layer {min(k, total)}/{total}: "
+                f"{self.stop_report}; continue with --resume-from-layer {min(k, total)}",
+                self.stop_signal,
+            ) from None
         except (Exception, KeyboardInterrupt) as e:
+            self._end_pipe()
             self.stop_report = self.safe_stop()
             if isinstance(e, PrinterError) and self.stop_report:
                 raise PrinterError(f"{e}; {self.stop_report}") from None
             raise
+        finally:
+            self.link.should_stop = None
         return PrintResult(self.layers_done, total, time.monotonic() - t0, True)
 
     def safe_stop(self) -> str:
-        """Light off and lift, best effort; says what was done (or could not be)."""
+        """Light off (past the queue) and lift, best effort; says what was done."""
+        self.link.should_stop = None
         try:
-            self.link.command("M106 S0")
+            self.link.command("M106 S0", urgent=True)
         except (PrinterError, OSError) as e:
             log.info("could not turn the light off: %s", e)
             return (
@@ -112,6 +192,17 @@ class PrintRunner:
         except (PrinterError, OSError):
             return "light turned off; lifting the platform failed"
         return f"light turned off and platform lifted to Z{top:.3f}"
+
+
+def check_resume(layer: int, total: int) -> None:
+    """``--resume-from-layer`` must name a layer of the archive (1-based, ``k.png``)."""
+    if not 1 <= layer <= total:
+        raise DlpprepError(
+            f"layer {layer} does not exist (the archive has layers 1..{total}, "
+            f"images 1.png..{total}.png)",
+            field="--resume-from-layer",
+            fix=f"use a layer from 1 to {total}",
+        )
 
 
 _PROGRESS = ("sd printing byte", "printing byte")

@@ -13,11 +13,19 @@ import logging
 import re
 import time
 from collections import OrderedDict, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Protocol
 
 from dlpprep.errors import PrinterError
+from dlpprep.printer.replies import (
+    Kind,
+    classify,
+    ok_line_number,
+    resend_number,
+    wanted_after_error,
+)
 
 log = logging.getLogger("dlpprep.printer")
 
@@ -80,49 +88,23 @@ def strip_comment(line: str) -> str:
 
 # ------------------------------------------------------------------------------- reply parsing
 
-_RESEND = re.compile(r"^(?:resend|rs)\s*:?\s*(?:n\s*:?\s*)?(\d+)", re.IGNORECASE)
-_LAST_LINE = re.compile(r"last\s*line\s*:?\s*(\d+)", re.IGNORECASE)
-
 
 def parse_resend(line: str) -> int | None:
     """Line number a resend request asks for, in any common form, else None.
 
     Accepts ``Resend: 5``, ``Resend:5``, ``Resend:N:5``, ``Resend: N5``, ``rs N5``, ``rs 5``.
     """
-    m = _RESEND.match(line.strip())
-    return int(m.group(1)) if m else None
+    return resend_number(line)
 
 
 def is_ok(line: str) -> bool:
     """``ok`` in all its forms (``ok``, ``ok T:...``, ``ok N5 P15 B3``), not ``okay``-like text."""
-    s = line.strip()
-    return s == "ok" or s.startswith("ok ") or s.startswith("ok:")
+    return classify(line) is Kind.OK
 
 
 def is_busy(line: str) -> bool:
     """``busy: processing`` or ``echo:busy: ...``: the printer is alive, extend the timeout."""
-    s = line.strip().lower()
-    return s.startswith("busy:") or s.startswith("echo:busy:") or s.startswith("echo: busy:")
-
-
-def is_line_error(line: str) -> bool:
-    """An ``Error:`` about checksums or line numbers: a resend follows or must be made."""
-    s = line.lower()
-    return s.startswith("error") and (
-        "checksum" in s or "line number" in s or "last line" in s or "no line number" in s
-    )
-
-
-def is_line_number_error(line: str) -> bool:
-    """``Error:Line Number is not Last Line Number+1``: a duplicate or skipped line, not noise."""
-    s = line.lower()
-    return s.startswith("error") and "line number is not" in s
-
-
-def last_line(line: str) -> int | None:
-    """The ``Last Line: n`` an error reports, if any."""
-    m = _LAST_LINE.search(line)
-    return int(m.group(1)) if m else None
+    return classify(line) is Kind.BUSY
 
 
 # ------------------------------------------------------------------------------ long commands
@@ -172,6 +154,7 @@ class LinkStats:
     resends: int = 0
     resend_requests: int = 0
     timeouts: int = 0
+    probes: int = 0
     busy: int = 0
     errors: int = 0
     ignored_resends: int = 0
@@ -185,24 +168,42 @@ class LinkStats:
 
 @dataclass
 class Reply:
-    """What the printer said in answer to one command (lines before its ``ok``, and the ok)."""
+    """One command and what the printer said to it (lines before its ``ok``, and the ok)."""
 
     cmd: str
     lines: list[str] = field(default_factory=list)
-    ok: str = "ok"
+    ok: str = ""
+    n: int | None = None  # line number it went out with (assigned when first transmitted)
+    done: bool = False
+    timeout_s: float = 5.0
+    urgent: bool = False  # transmitted past the window (light off, stop)
+    sends: int = 0
+    sent_at: float = 0.0  # link clock at the last transmission
+    covers: list[Reply] = field(default_factory=list)  # lines a probe's ok answers for
 
 
 class PrinterReset(PrinterError):
     """The printer sent ``start`` while operational: it rebooted, so the job state is lost."""
 
 
+class StopRequested(Exception):  # noqa: N818 - a request, not an error
+    """A stop was requested (signal) while the link was waiting; the caller stops safely."""
+
+
+PIECE_SLACK_S = 0.1  # how late a pipelined exposure piece's ok may be before a probe
+PROBE = "M105"  # harmless on every firmware; answers at once (OctoPrint's timeout probe)
+
+
 class MarlinLink:
     """Host side of the Marlin line protocol over a :class:`LineChannel`.
 
-    One line in flight by default (``window``); every transmission gets one verdict (``ok`` or a
-    resend request), a missing verdict is re-provoked by re-sending the oldest unacknowledged
-    line (the printer's line-number check turns a duplicate into a harmless resend request), and
-    after ``retries`` silent timeouts the link fails with the printer's last words.
+    Lines get their number when first transmitted; ``window`` lines are in flight (default 1).
+    Every transmission gets one verdict: ``ok``, a resend request, or a rejection error
+    (:mod:`dlpprep.printer.replies`). After a silent timeout the link probes with a numbered
+    ``M105`` (firmware that checks line numbers then asks for a lost line, or answers ``ok``
+    if only the ``ok`` was lost); a resend for a line the printer already has is a duplicate's
+    verdict, never an error. Only a firmware error, a resend loop (``max_resends`` requests for
+    the same line) or ``retries`` timeouts in a row end the link.
     """
 
     HISTORY = 1000  # lines kept for resends (Marlin asks at most a few back)
@@ -215,9 +216,10 @@ class MarlinLink:
         timeout_s: float = 5.0,
         long_timeout_s: float = 600.0,
         retries: int = 5,
-        max_resends_per_line: int = 25,
+        max_resends: int = 10,
         resend_ok: bool | None = None,
         resend_grace_s: float = 0.25,
+        line_checks: bool = True,
         on_line: Callable[[str], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ):
@@ -226,30 +228,32 @@ class MarlinLink:
         self.timeout_s = timeout_s
         self.long_timeout_s = long_timeout_s
         self.retries = retries
-        self.max_resends_per_line = max_resends_per_line
+        self.max_resends = max_resends
         self.resend_ok = resend_ok  # None: detect on the first resend request
         self.resend_grace_s = resend_grace_s
+        self.line_checks = line_checks  # False: firmware ignores N (Klipper, RepRapFirmware)
         self.on_line = on_line
         self.clock = clock
+        self.should_stop: Callable[[], bool] | None = None
         self.stats = LinkStats()
         self.operational = False
         self.last_words: deque[str] = deque(maxlen=6)
-        self._history: OrderedDict[int, str] = OrderedDict()
-        self._next_n = 1  # number the next new command gets
-        self._next_send = 1  # next line number to transmit
-        self._outstanding: deque[int] = deque()  # transmissions awaiting a verdict
-        self._dups: set[int] = set()  # lines sent twice: one duplicate verdict may follow
+        self._history: OrderedDict[int, Reply] = OrderedDict()
+        self._pending: deque[Reply] = deque()
+        self._outstanding: deque[int] = deque()
+        self._next_n = 1
+        self._next_send = 1
         self._deadline = 0.0
         self._tries = 0
-        self._resend_count: dict[int, int] = {}
         self._swallow_ok = 0
-        self._line_error: str | None = None
-        self._replies: dict[int, Reply] = {}
-        self._done: set[int] = set()
-        self._resetting = False
-        self._timeouts: dict[int, float] = {}
+        self._comm_error: str | None = None
         self._stale = 0  # rejections still to come for lines sent behind a rejected one
         self._rewound_to = -1
+        self._loop_line = -1
+        self._loop_count = 0
+        self._urgent_open = 0
+        self._resetting = False
+        self._pipelined = False
         self._z: float | None = None
         self._feed = 0.0
         self._motion_s = 0.0
@@ -260,8 +264,8 @@ class MarlinLink:
         """``M110 N0``: start numbering afresh; repeated until it is acknowledged."""
         self._history.clear()
         self._outstanding.clear()
-        self._dups.clear()
-        self._swallow_ok = 0
+        self._pending.clear()
+        self._swallow_ok = self._stale = 0
         self._next_n = self._next_send = 0
         self._resetting = True
         try:
@@ -269,55 +273,74 @@ class MarlinLink:
         finally:
             self._resetting = False
 
-    def send(self, cmd: str) -> int:
-        """Queue ``cmd`` and transmit as the window allows; returns its line number."""
-        cmd = cmd.strip()
-        n = self._next_n
-        self._next_n += 1
-        self._history[n] = cmd
-        self._replies[n] = Reply(cmd)
-        word = command_word(cmd)
-        if word in ("G0", "G1"):
-            self._timeouts[n] = self.timeout_s + (move := self._move_s(cmd))
-            self._motion_s += move
-        elif word in SYNC_COMMANDS:
-            self._timeouts[n] = self.timeout_s + self._motion_s + dwell_s(cmd)
-            self._motion_s = 0.0
-        elif word in LONG_COMMANDS:
-            self._timeouts[n] = self.long_timeout_s
-            self._motion_s = 0.0
+    def send(self, cmd: str, *, urgent: bool = False, timeout_s: float | None = None) -> Reply:
+        """Queue ``cmd`` (``urgent``: ahead of queued lines, past the window); transmit."""
+        r = Reply(cmd.strip(), urgent=urgent)
+        r.timeout_s = timeout_s if timeout_s is not None else self._timeout_for(r.cmd)
+        if urgent:
+            self._urgent_open += 1
+            self._pending.appendleft(r)
         else:
-            self._timeouts[n] = self.timeout_s
-        while len(self._history) > self.HISTORY:
-            old, _ = self._history.popitem(last=False)
-            self._replies.pop(old, None)
-            self._timeouts.pop(old, None)
-            self._done.discard(old)
-        self._pump(lambda: self._next_send > n)
-        return n
+            self._pending.append(r)
+        self._pump(lambda: r.n is not None)
+        return r
 
-    def wait(self, n: int) -> Reply:
-        """Block until line ``n`` is acknowledged and return what the printer said to it."""
-        self._pump(lambda: n in self._done or self._acked_upto() >= n)
-        return self._replies.get(n, Reply(self._history.get(n, "")))
+    def wait(self, reply: Reply) -> Reply:
+        """Block until ``reply``'s line is acknowledged; returns it."""
+        self._pump(lambda: reply.done)
+        return reply
 
-    def command(self, cmd: str) -> Reply:
+    def command(self, cmd: str, **kw) -> Reply:
         """Send one command and wait for its ``ok`` (the usual way to talk to a printer)."""
-        return self.wait(self.send(cmd))
+        return self.wait(self.send(cmd, **kw))
 
     def drain(self) -> None:
         """Wait until every queued line is acknowledged."""
-        self._pump(lambda: self._next_send >= self._next_n and not self._outstanding)
+        self._pump(self._idle)
 
     @property
     def next_line_number(self) -> int:
         return self._next_n
 
+    @contextmanager
+    def pipelined(self, depth: int = 3) -> Iterator[None]:
+        """Keep ``depth`` lines in flight inside the block (exposure waits run back to back).
+
+        The next ``G4`` piece is already in the printer's buffer when the current one ends, so
+        a lost or late ``ok`` does not stretch an exposure; Marlin buffers 4 commands (BUFSIZE).
+        """
+        old = self.window
+        self.window = max(old, depth)
+        self._pipelined = True
+        try:
+            yield
+        finally:
+            self.window = old
+            self._pipelined = False
+
     # -- internals --------------------------------------------------------------------------
 
-    def _acked_upto(self) -> int:
-        first_open = self._outstanding[0] if self._outstanding else self._next_send
-        return first_open - 1
+    def _idle(self) -> bool:
+        return not self._outstanding and not self._pending and self._next_send >= self._next_n
+
+    def _timeout_for(self, cmd: str) -> float:
+        """Seconds to wait for the ok of ``cmd``: its dwell and queued motion on top."""
+        word = command_word(cmd)
+        if word in ("G0", "G1"):
+            move = self._move_s(cmd)
+            self._motion_s += move
+            return self.timeout_s + move
+        if word == "G4" and self._pipelined:
+            # back-to-back exposure pieces: the head's ok is due one dwell after the previous
+            # ok, so a lost ok is noticed within PIECE_SLACK_S instead of a whole timeout
+            return dwell_s(cmd) + PIECE_SLACK_S
+        if word in SYNC_COMMANDS:
+            t, self._motion_s = self.timeout_s + self._motion_s + dwell_s(cmd), 0.0
+            return t
+        if word in LONG_COMMANDS:
+            self._motion_s = 0.0
+            return self.long_timeout_s
+        return self.timeout_s
 
     def _move_s(self, cmd: str) -> float:
         """Seconds a Z move takes at its feed (tracked from the commands sent so far)."""
@@ -330,36 +353,64 @@ class MarlinLink:
         self._z = z
         return d / self._feed * 60.0 if self._feed else 0.0
 
-    def _transmit(self, n: int, *, again: bool = False) -> None:
-        line = frame(n, self._history[n]) + "\n"
+    def _stop_requested(self) -> bool:
+        return bool(self.should_stop and self.should_stop())
+
+    def _fill(self) -> None:
+        while len(self._outstanding) < self.window + self._urgent_open:
+            if self._next_send < self._next_n:
+                n = self._next_send
+                r = self._history.get(n)
+                if r is None:
+                    raise PrinterError(f"line {n} is no longer in the history; cannot resend it")
+            elif self._pending:
+                r = self._pending.popleft()
+                n = r.n = self._next_n
+                self._next_n += 1
+                self._history[n] = r
+                while len(self._history) > self.HISTORY:
+                    self._history.popitem(last=False)
+            else:
+                return
+            self._next_send = n + 1
+            self._transmit(n, r)
+
+    def _transmit(self, n: int, r: Reply) -> None:
+        line = frame(n, r.cmd) + "\n"
         self.ch.write(line.encode("ascii", "replace"))
+        r.sends += 1
+        r.sent_at = self.clock()
         self.stats.sent += 1
-        if again:
+        if r.sends > 1:
             self.stats.resends += 1
         log.debug("> %s", line.rstrip())
         self._outstanding.append(n)
-        self._arm(n)
+        if len(self._outstanding) == 1:
+            self._arm()
 
-    def _arm(self, n: int) -> None:
-        self._deadline = self.clock() + self._timeouts.get(n, self.timeout_s)
+    def _arm(self) -> None:
+        if self._outstanding:
+            r = self._history.get(self._outstanding[0])
+            self._deadline = self.clock() + (r.timeout_s if r else self.timeout_s)
 
-    def _fill(self) -> None:
-        while self._next_send < self._next_n and len(self._outstanding) < self.window:
-            n = self._next_send
-            if n not in self._history:
-                raise PrinterError(f"line {n} is no longer in the history; cannot resend it")
-            self._next_send += 1
-            self._transmit(n, again=self._resend_count.get(n, 0) > 0)
-
-    def _pump(self, done: Callable[[], bool]) -> None:
+    def _pump(
+        self, done: Callable[[], bool], *, until: float | None = None, check_stop: bool = True
+    ) -> None:
         while True:
             self._fill()
             if done():
                 return
-            if not self._outstanding and self._next_send >= self._next_n:
+            if check_stop and self._stop_requested():
+                raise StopRequested()
+            now = self.clock()
+            if until is not None and now >= until:
+                return
+            if not self._outstanding and until is None:
                 raise RuntimeError("link has nothing in flight but the wait is not over")
-            wait = max(0.0, self._deadline - self.clock())
-            line = self.ch.readline(min(wait, 0.5))
+            wait = max(0.0, self._deadline - now) if self._outstanding else 0.5
+            if until is not None:
+                wait = min(wait, until - now)
+            line = self.ch.readline(min(wait, 0.05 if self.should_stop else 0.5))
             if line is None:
                 if self._outstanding and self.clock() >= self._deadline:
                     self._on_timeout()
@@ -374,112 +425,140 @@ class MarlinLink:
         self.last_words.append(line)
         if self.on_line:
             self.on_line(line)
-        low = line.lower()
-        resend = parse_resend(line)
-        if resend is not None:
-            self._on_resend(resend)
-        elif is_ok(line):
+        kind = classify(line)
+        if kind is Kind.RESEND:
+            m = resend_number(line)
+            if m is not None:
+                self._on_resend(m)
+        elif kind is Kind.OK:
             self._on_ok(line)
-        elif is_busy(line):
+        elif kind is Kind.BUSY:
             self.stats.busy += 1
-            if self._outstanding:
-                self._arm(self._outstanding[0])
-        elif low.startswith("error"):
-            if is_line_error(line):
-                self._line_error = line
-                self.stats.errors += 1
-            else:
-                raise PrinterError(f"printer reported an error: {line}")
-        elif low == "start":
+            self._arm()
+        elif kind is Kind.RESEND_ERROR:
+            self._comm_error = line
+            self.stats.errors += 1
+        elif kind is Kind.RECOVERABLE:
+            self.stats.errors += 1
+            self._on_rejected(line)
+        elif kind is Kind.FATAL:
+            raise PrinterError(f"printer reported an error: {line}")
+        elif kind is Kind.START:
             if self.operational:
                 raise PrinterReset(
                     "the printer restarted (it sent 'start'): the job state on the printer "
                     "is lost; check the printer, then resume with --resume-from-layer"
                 )
-        elif low == "wait":
-            # Marlin prints 'wait' when idle with an empty queue: an outstanding line was lost
-            if self._outstanding and self.clock() > self._deadline - self.timeout_s + 1.0:
-                self._on_timeout()
-        else:
-            if self._outstanding:
-                r = self._replies.get(self._outstanding[0])
-                if r is not None:
-                    r.lines.append(line)
+        elif kind is Kind.WAIT:
+            self._on_wait()
+        elif self._outstanding:
+            r = self._history.get(self._outstanding[0])
+            if r is not None:
+                r.lines.append(line)
+
+    def _on_rejected(self, line: str) -> None:
+        """An error that replaces the ok (no resend follows): resend what the printer wants."""
+        want = wanted_after_error(line)
+        if want is not None:
+            self._on_resend(want, implied=True)
+        elif self._outstanding:
+            self._on_ok("ok")  # OctoPrint: push on; the next line provokes a fitting resend
+
+    def _on_wait(self) -> None:
+        """Marlin's idle ``wait`` while a line is open: that line or its ok was lost."""
+        if not self._outstanding:
+            return
+        r = self._history.get(self._outstanding[0])
+        if r is not None and self.clock() - r.sent_at > min(1.0, r.timeout_s):
+            self._on_timeout()
 
     def _on_ok(self, line: str) -> None:
-        if self._line_error is not None:
-            # an Error about the line, then ok without Resend: resend from the reported line
-            err, self._line_error = self._line_error, None
-            last = last_line(err)
-            if last is not None:
-                self._on_resend(last + 1, implied=True)
+        if self._comm_error is not None:
+            # an Error about the line, then ok without Resend: resend what the error implies
+            err, self._comm_error = self._comm_error, None
+            want = wanted_after_error(err)
+            if want is not None:
+                self._on_resend(want, implied=True)
                 return
         if self._swallow_ok:
             self._swallow_ok -= 1
             return
         self._tries = 0
         self._stale = 0
-        if not self._outstanding:
-            return  # a stray ok (e.g. of a line answered twice): nothing to acknowledge
+        n = ok_line_number(line)
+        if n is not None and n in self._outstanding:
+            while self._outstanding and self._outstanding[0] <= n:
+                self._ack(line)
+        elif self._outstanding:
+            self._ack(line)
+
+    def _ack(self, line: str) -> None:
         n = self._outstanding.popleft()
-        self._dups = {d for d in self._dups if d >= n}
-        self._done.add(n)
-        r = self._replies.get(n)
+        r = self._history.get(n)
         if r is not None:
-            r.ok = line
-        if self._outstanding:
-            self._arm(self._outstanding[0])
+            for done in [r, *r.covers]:
+                if not done.done:
+                    done.done, done.ok = True, line
+                    if done.urgent:
+                        self._urgent_open -= 1
+            r.covers = []
+        if n == self._loop_line:
+            self._loop_line, self._loop_count = -1, 0
+        self._arm()
 
     def _on_resend(self, m: int, implied: bool = False) -> None:
         self.stats.resend_requests += 1
-        line_err, self._line_error = self._line_error, None
+        self._comm_error = None
         self._tries = 0
         if self._resetting:
             m = 0  # the printer still counts from its old numbering: M110 again
-        stale = (m - 1) in self._dups and (m - 1) <= self._acked_upto()
-        if stale and (line_err is None or is_line_number_error(line_err)):
-            # the verdict on a duplicate we sent ourselves after its ok had arrived after all:
-            # the printer has m-1 and wants m, which is in flight already
-            self._dups.discard(m - 1)
-            self.stats.ignored_resends += 1
-            self._expect_resend_ok(implied)
-            return
         if self._stale and m == self._rewound_to:
-            # lines that were in flight behind the rejected one are rejected too, each with
-            # the same request: we are re-sending them already
+            # lines in flight behind the rejected one are rejected too, each with the same
+            # request: they are being re-sent already
             self._stale -= 1
-            self.stats.ignored_resends += 1
-            self._expect_resend_ok(implied)
+            self._ignore(implied)
             return
-        if m > self._next_n or (m < self._next_send and m not in self._history):
+        head = self._outstanding[0] if self._outstanding else self._next_send
+        if m > head or m > self._next_send:
+            # the printer has everything before m: the verdict on a duplicate we sent
+            # (OctoPrint: "the printer got N-1 twice from us"), or a garbled number
+            while self._outstanding and self._outstanding[0] < min(m, self._next_send):
+                self._ack("ok")
+            self._ignore(implied)
+            return
+        if m not in self._history:
             raise PrinterError(
-                f"printer asked to resend line {m}, which was never sent or is too old "
+                f"printer asked to resend line {m}, which is no longer in the history "
                 f"(next line is {self._next_n}); last words: {self._words()}"
             )
-        count = self._resend_count.get(m, 0) + 1
-        self._resend_count[m] = count
-        if count > self.max_resends_per_line:
+        self._loop_count = self._loop_count + 1 if m == self._loop_line else 1
+        self._loop_line = m
+        if self._loop_count > self.max_resends:
             raise PrinterError(
-                f"line {m} was rejected {count - 1} times in a row; the connection is too noisy "
-                f"(check the cable and baud rate); last words: {self._words()}"
+                f"the printer keeps requesting line {m} ({self._loop_count} times in a row); "
+                f"the connection is too noisy (check the cable and baud rate); "
+                f"last words: {self._words()}"
             )
-        for k in list(self._resend_count):
-            if k < m:
-                del self._resend_count[k]
-        for n in list(self._outstanding):
-            if n < m:
-                self._done.add(n)
-        self._stale = sum(1 for n in self._outstanding if n >= m) - 1 if not implied else 0
-        self._stale = max(0, self._stale)
+        self._stale = 0 if implied else max(0, len(self._outstanding) - 1)
         self._rewound_to = m
+        for n in range(m, self._next_n):
+            r = self._history.get(n)
+            if r is not None and r.done:
+                r.done = False  # we had assumed it acknowledged (timeout): it goes again
+                if r.urgent:
+                    self._urgent_open += 1
         self._outstanding.clear()
         self._next_send = m
         self._expect_resend_ok(implied)
 
+    def _ignore(self, implied: bool) -> None:
+        self.stats.ignored_resends += 1
+        self._expect_resend_ok(implied)
+
     def _expect_resend_ok(self, implied: bool) -> None:
-        """Older firmware follows a resend request with ``ok``; swallow it, detecting the style."""
+        """Marlin follows a resend request with ``ok``; swallow it, detecting the style."""
         if implied:
-            return  # the ok that made us resend was consumed already
+            return  # the error replaced the ok: none follows
         if self.resend_ok is None:
             deadline = self.clock() + self.resend_grace_s
             while self.clock() < deadline:
@@ -488,7 +567,7 @@ class MarlinLink:
                     break
                 if is_ok(line):
                     self.resend_ok = True
-                    log.debug("< %s (ok after resend: old-style firmware)", line.strip())
+                    log.debug("< %s (ok after resend)", line.strip())
                     return
                 self._handle(line)
                 if self.resend_ok is not None:
@@ -502,19 +581,35 @@ class MarlinLink:
         self.stats.timeouts += 1
         self._tries += 1
         head = self._outstanding[0]
+        r = self._history[head]
         if self._tries > self.retries:
+            first = r.covers[0] if r.covers else r
             raise PrinterError(
-                f"no 'ok' for line {head} ({self._history.get(head, '?')!r}) after "
-                f"{self.retries} retries; last words from the printer: {self._words()}"
+                f"no answer to line {first.n} ({first.cmd!r}) after {self.retries} retries; "
+                f"last words from the printer: {self._words()}"
             )
-        log.info("timeout waiting for ok of line %d; re-sending it (try %d)", head, self._tries)
-        # re-send the oldest open line: if the printer had it, its line-number check answers
-        # with a resend request for the next line, which we recognise as a duplicate's verdict
-        self._dups.add(head)
-        self._outstanding.clear()
-        self._next_send = head
-        self.ch.write(b"\n")  # terminate any half line in the printer's buffer
-        self._fill()
+        self._swallow_ok = 0
+        if r.sends > 1 or not self.line_checks or self._resetting:
+            # a re-sent line (OctoPrint: "resending same line again"), or firmware that
+            # cannot tell us what it lacks: send the line again
+            log.info("timeout on line %d; sending it again (try %d)", head, self._tries)
+            self._outstanding.clear()
+            self._next_send = head
+        else:
+            # OctoPrint: probe; a printer that lacks the line answers the probe with a resend
+            # request for it, one that had it (its ok was lost) answers ok for both
+            log.info("timeout on line %d; probing with %s (try %d)", head, PROBE, self._tries)
+            covers: list[Reply] = []
+            for n in self._outstanding:  # everything in flight is in doubt, not just the head
+                if (o := self._history.get(n)) is not None:
+                    covers += [o, *o.covers]
+                    o.covers = []
+            self._outstanding.clear()
+            self.stats.probes += 1
+            self._urgent_open += 1
+            self._pending.appendleft(
+                Reply(PROBE, timeout_s=r.timeout_s, urgent=True, covers=covers)
+            )
 
     def _words(self) -> str:
         return " | ".join(self.last_words) if self.last_words else "(nothing)"
