@@ -48,11 +48,11 @@ def test_print_warns_when_storage_cannot_be_listed(job, tmp_path):
 
 
 def test_pulled_cable_mid_print_exits_1_with_one_line(job, tmp_path):
-    with MockPrinter(tmp_path, "disconnect-lines=200", time_scale=1e5) as m:
-        pr = run("print", str(job), "--port", m.port)
+    with MockPrinter(tmp_path, "disconnect-lines=600", time_scale=1e5) as m:
+        pr = run("print", str(job), "--port", m.port, "--allow-missing-images")
         assert pr.returncode == 1
         last = pr.stderr.strip().splitlines()[-1]
-        assert last.startswith("error: print stopped after layer")
+        assert last.startswith("error: print stopped during layer")
         assert "connection to the printer lost" in last and "--resume-from-layer" in last
         assert m.wait_disconnected() and not m.light_on
 
@@ -71,7 +71,7 @@ def test_pulled_cable_mid_upload_exits_1(tmp_path):
 def test_killed_host_mid_print_leaves_light_off(job, tmp_path):
     with MockPrinter(tmp_path, time_scale=10.0) as m:  # slow enough that the exposure lasts
         p = subprocess.Popen(
-            [*DLPPREP, "print", str(job), "--port", m.port],
+            [*DLPPREP, "print", str(job), "--port", m.port, "--allow-missing-images"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -136,3 +136,78 @@ def test_bad_fault_seed_exits_2_with_one_line():
     r = run("mock-printer", "--faults", "seed=abc")
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip() == "error: --faults seed: 'abc' is not an integer (e.g. seed=7)"
+
+
+def test_print_refuses_an_archive_missing_from_storage(job, tmp_path):
+    with MockPrinter(tmp_path, time_scale=1e5) as m:
+        pr = run("print", str(job), "--port", m.port)
+        assert pr.returncode == 2, pr.stderr
+        msg = pr.stderr.strip()
+        assert "\n" not in msg and "job60.zip is not in the printer's storage" in msg
+        assert f"dlpprep upload {job} --port {m.port}" in msg and "--allow-missing-images" in msg
+        assert m.exposures == []  # nothing was printed
+        pr = run("print", str(job), "--port", m.port, "--allow-missing-images", "--timeout", "1")
+        assert pr.returncode == 0, pr.stderr
+        assert "warning: job60.zip is not in the printer's storage" in pr.stderr
+
+
+def test_resume_layer_is_checked_before_connecting(job):
+    # the port does not exist: exit 2 naming the option proves nothing was opened
+    r = run("print", str(job), "--port", "/dev/does-not-exist", "--resume-from-layer", "250")
+    assert r.returncode == 2
+    assert r.stderr.strip() == (
+        "error: --resume-from-layer: layer 250 does not exist (the archive has layers 1..60, "
+        "images 1.png..60.png) (use a layer from 1 to 60)"
+    )
+
+
+@pytest.fixture(scope="module")
+def short_job(tmp_path_factory) -> Path:
+    """Two layers of 4 s light, fast moves: a print that really takes its time on the mock."""
+    return write_archive(
+        tmp_path_factory.mktemp("stop") / "stop4s.zip",
+        2,
+        exposure_s=4.0,
+        burn_in_layers=0,
+        lift_mm=1.0,
+        lift_speed=600.0,
+        retract_speed=600.0,
+        wait_s=0.2,
+    )
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_signal_during_exposure_turns_light_off_within_1_5_s(short_job, tmp_path, sig):
+    """1 s into a 4 s exposure on a printer whose G4 really waits: light off at the printer."""
+    with MockPrinter(tmp_path, time_scale=1.0) as m:
+        p = subprocess.Popen(
+            [*DLPPREP, "print", str(short_job), "--port", m.port, "--allow-missing-images"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            deadline = time.monotonic() + 30
+            while not m.light_on and time.monotonic() < deadline and p.poll() is None:
+                time.sleep(0.005)
+            assert m.light_on, p.stderr.read() if p.poll() is not None else "no exposure"
+            time.sleep(1.0)
+            t_signal = m.clock.now()  # printer time (real seconds at scale 1)
+            p.send_signal(sig)
+            out, err = p.communicate(timeout=20)
+        finally:
+            if p.poll() is None:
+                p.kill()
+        off = [e for e in m.events if e.kind == "light_off"]
+        assert len(off) == 1 and not m.light_on
+        latency = off[0].t - t_signal
+        assert 0 <= latency < 1.5, latency
+        assert p.returncode == 128 + sig, err
+        lines = err.strip().splitlines()
+        name = signal.Signals(sig).name
+        assert lines[-1] == (
+            f"error: print stopped by {name} during layer 1/2: light turned off and platform "
+            "lifted to Z5.050; continue with --resume-from-layer 1"
+        )
+        assert m.z_moves()[-1] == pytest.approx(5.05)  # layer z + the profile's 5 mm lift
+        print(f"{name}: light off {latency:.3f} s after the signal")

@@ -88,11 +88,26 @@ _verb = click.option("-v", "--verbose", count=True, help="log the exchange (-vv:
 @_verb
 def upload(archive, port, name, printer, baud, timeout, no_handshake, verbose) -> None:
     """Put ARCHIVE into the printer's storage (YMODEM, confirmed by the printer's listing)."""
+    from dlpprep.printer.signals import Interrupted, exit_code, on_stop_signals, raise_interrupted
+
+    _verbose(verbose)
+    try:
+        with on_stop_signals(raise_interrupted):
+            _upload(archive, port, name, printer, baud, timeout, no_handshake)
+    except Interrupted as e:
+        click.echo(
+            f"error: upload stopped by {e.signal_name}; the printer keeps no partial file "
+            "(run the upload again)",
+            err=True,
+        )
+        sys.exit(exit_code(e.signal_name))
+
+
+def _upload(archive, port, name, printer, baud, timeout, no_handshake) -> None:
     from dlpprep.printer.session import connect
     from dlpprep.printer.transport import open_for_profile
     from dlpprep.printer.upload import upload as do_upload
 
-    _verbose(verbose)
     if not archive.is_file():
         raise DlpprepError(f"archive not found: {archive}", fix="check the path")
     profile = _profile_for(archive, printer, timeout)
@@ -135,101 +150,127 @@ def upload(archive, port, name, printer, baud, timeout, no_handshake, verbose) -
 @click.argument("archive", type=click.Path(dir_okay=False, path_type=Path))
 @_port
 @click.option("--from-storage", "stored", metavar="NAME", help="start stored job NAME (M23/M24)")
-@click.option("--resume-from-layer", type=int, default=1, metavar="K", help="continue at layer K")
+@click.option(
+    "--resume-from-layer", type=int, default=1, metavar="K", help="continue at layer K (K.png)"
+)
+@click.option(
+    "--allow-missing-images",
+    is_flag=True,
+    help="print even if the printer's storage does not list the archive",
+)
 @_printer
 @_baud
 @_timeout
 @_verb
-def print_job(archive, port, stored, resume_from_layer, printer, baud, timeout, verbose) -> None:
+def print_job(
+    archive, port, stored, resume_from_layer, allow_missing_images, printer, baud, timeout, verbose
+) -> None:
     """Print ARCHIVE: stream its G-code layer by layer, or run a job stored on the printer."""
     from dlpprep.printer.gcode import read_archive
-    from dlpprep.printer.job import PrintRunner, run_stored
+    from dlpprep.printer.job import check_resume
     from dlpprep.printer.session import connect
-    from dlpprep.printer.upload import list_storage
 
     _verbose(verbose)
     job = read_archive(archive)
+    check_resume(resume_from_layer, len(job.layers))  # before anything is sent
     profile = _profile_for(archive, printer, timeout)
     session = connect(port, profile.serial, baud=baud)
-    link = session.link
     try:
-        files = list_storage(link, profile.serial.list_command)
-        want = stored or archive.name
-        if files is None:
-            click.echo(
-                "warning: the printer cannot list its storage; cannot check that the layer "
-                f"images of {want} are on it",
-                err=True,
-            )
-        elif want.lower() not in {f.lower() for f in files}:
-            if stored:
-                raise DlpprepError(
-                    f"the printer has no stored job {stored!r}",
-                    fix=f"stored: {', '.join(files) or 'nothing'}",
-                )
-            click.echo(
-                f"warning: {want} is not in the printer's storage, so M6054 finds no layer "
-                f"images; run 'dlpprep upload {archive} --port {port}' first",
-                err=True,
-            )
+        _check_storage(session.link, profile, archive, port, stored, allow_missing_images)
         if stored:
-            with Progress(
-                TextColumn("print (stored)"),
-                BarColumn(),
-                TimeElapsedColumn(),
-                console=_stderr(),
-                transient=True,
-            ) as bar:
-                task = bar.add_task("print", total=None)
-                res = run_stored(
-                    link,
-                    stored,
-                    on_progress=lambda a, b: bar.update(task, completed=a, total=b),
-                )
-            click.echo(
-                f"stored job {stored} finished in {res.seconds:.0f} s; "
-                f"line protocol: {link.stats.summary()}"
-            )
-            return
-        total = len(job.layers)
-        with Progress(
-            TextColumn("print"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("layers"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=_stderr(),
-            transient=True,
-        ) as bar:
-            task = bar.add_task("print", total=total, completed=resume_from_layer - 1)
-            runner = PrintRunner(
-                link,
-                job,
-                lift_mm=profile.motion.lift_mm,
-                lift_speed_mm_min=profile.motion.lift_speed_mm_min,
-                max_z_mm=profile.build.max_height_mm,
-                on_layer=lambda layer: bar.update(task, completed=layer.number),
-            )
-            try:
-                res = runner.run(resume_from_layer)
-            except KeyboardInterrupt:
-                bar.stop()
-                click.echo(
-                    f"interrupted after layer {runner.layers_done}/{total}: {runner.stop_report}; "
-                    f"continue with --resume-from-layer {runner.layers_done + 1}",
-                    err=True,
-                )
-                sys.exit(130)
-            except DlpprepError as e:
-                raise type(e)(
-                    f"print stopped after layer {runner.layers_done}/{total}: {e} "
-                    f"(continue with --resume-from-layer {runner.layers_done + 1})"
-                ) from None
-        click.echo(
-            f"printed {res.layers_done - resume_from_layer + 1} layers "
-            f"({resume_from_layer}..{res.layers_done} of {total}) in {res.seconds:.1f} s; "
-            f"line protocol: {link.stats.summary()}"
-        )
+            _print_stored(session.link, stored)
+        else:
+            _print_streamed(session.link, job, profile, resume_from_layer)
     finally:
         session.close()
+
+
+def _check_storage(link, profile, archive, port, stored, allow_missing) -> None:
+    """The layer images (``M6054 "k.png"``) come from the printer's storage: check it has them."""
+    from dlpprep.printer.upload import list_storage
+
+    files = list_storage(link, profile.serial.list_command)
+    want = stored or archive.name
+    if files is None:
+        click.echo(
+            "warning: the printer cannot list its storage; cannot check that the layer "
+            f"images of {want} are on it",
+            err=True,
+        )
+    elif want.lower() not in {f.lower() for f in files}:
+        if stored:
+            raise DlpprepError(
+                f"the printer has no stored job {stored!r}",
+                fix=f"stored: {', '.join(files) or 'nothing'}",
+            )
+        fix = f"run 'dlpprep upload {archive} --port {port}' first"
+        if not allow_missing:
+            raise DlpprepError(
+                f"{want} is not in the printer's storage, so M6054 would find no layer images",
+                fix=f"{fix}, or pass --allow-missing-images",
+            )
+        click.echo(f"warning: {want} is not in the printer's storage ({fix})", err=True)
+
+
+def _print_stored(link, stored) -> None:
+    from dlpprep.printer.job import run_stored
+
+    with Progress(
+        TextColumn("print (stored)"),
+        BarColumn(),
+        TimeElapsedColumn(),
+        console=_stderr(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("print", total=None)
+        res = run_stored(
+            link, stored, on_progress=lambda a, b: bar.update(task, completed=a, total=b)
+        )
+    click.echo(
+        f"stored job {stored} finished in {res.seconds:.0f} s; "
+        f"line protocol: {link.stats.summary()}"
+    )
+
+
+def _print_streamed(link, job, profile, resume_from_layer) -> None:
+    from dlpprep.printer.job import PrintRunner, PrintStopped
+    from dlpprep.printer.signals import exit_code, on_stop_signals
+
+    total = len(job.layers)
+    with Progress(
+        TextColumn("print"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("layers"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=_stderr(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("print", total=total, completed=resume_from_layer - 1)
+        runner = PrintRunner(
+            link,
+            job,
+            lift_mm=profile.motion.lift_mm,
+            lift_speed_mm_min=profile.motion.lift_speed_mm_min,
+            max_z_mm=profile.build.max_height_mm,
+            on_layer=lambda layer: bar.update(task, completed=layer.number),
+        )
+        try:
+            with on_stop_signals(runner.request_stop):
+                res = runner.run(resume_from_layer)
+        except PrintStopped as e:
+            bar.stop()
+            click.echo(f"error: {e}", err=True)
+            sys.exit(exit_code(e.signal_name))
+        except DlpprepError as e:
+            k = runner.layers_done + 1
+            raise type(e)(
+                f"print stopped during layer {min(k, total)}/{total}: {e} "
+                f"(continue with --resume-from-layer {min(k, total)})"
+            ) from None
+    click.echo(
+        f"printed {res.layers_done - resume_from_layer + 1} layers "
+        f"({resume_from_layer}..{res.layers_done} of {total}) in {res.seconds:.1f} s; "
+        f"line protocol: {link.stats.summary()}"
+    )
