@@ -22,7 +22,10 @@ def run(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def job(tmp_path_factory) -> Path:
-    return write_archive(tmp_path_factory.mktemp("cli") / "job60.zip", 60)
+    # exposures are timed by the host in real time: short ones keep the tests fast
+    return write_archive(
+        tmp_path_factory.mktemp("cli") / "job60.zip", 60, exposure_s=0.02, burn_in_s=0.04
+    )
 
 
 def test_upload_then_print(job, tmp_path):
@@ -48,7 +51,7 @@ def test_print_warns_when_storage_cannot_be_listed(job, tmp_path):
 
 
 def test_pulled_cable_mid_print_exits_1_with_one_line(job, tmp_path):
-    with MockPrinter(tmp_path, "disconnect-lines=600", time_scale=1e5) as m:
+    with MockPrinter(tmp_path, "disconnect-lines=200", time_scale=1e5) as m:
         pr = run("print", str(job), "--port", m.port, "--allow-missing-images")
         assert pr.returncode == 1
         last = pr.stderr.strip().splitlines()[-1]
@@ -68,10 +71,10 @@ def test_pulled_cable_mid_upload_exits_1(tmp_path):
         assert m.files() == {}
 
 
-def test_killed_host_mid_print_leaves_light_off(job, tmp_path):
-    with MockPrinter(tmp_path, time_scale=10.0) as m:  # slow enough that the exposure lasts
+def test_killed_host_mid_print_leaves_light_off(short_job, tmp_path):
+    with MockPrinter(tmp_path, time_scale=1.0) as m:
         p = subprocess.Popen(
-            [*DLPPREP, "print", str(job), "--port", m.port, "--allow-missing-images"],
+            [*DLPPREP, "print", str(short_job), "--port", m.port, "--allow-missing-images"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )

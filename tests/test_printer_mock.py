@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import math
 from pathlib import Path
 
 import pytest
@@ -24,7 +23,8 @@ FAST = {"serial": {"timeout_s": 0.3}}
 def archives(tmp_path_factory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("archives")
     return {
-        "job200": write_archive(d / "job200.zip", 200),
+        # host-timed exposures take real time even on the fast mock: keep them short
+        "job200": write_archive(d / "job200.zip", 200, exposure_s=0.02, burn_in_s=0.04),
         "big": write_archive(d / "big.zip", 10, pad_to=5 * 1024 * 1024),
     }
 
@@ -61,11 +61,10 @@ def check_layers(m: MockPrinter, job, first: int = 1) -> None:
     assert [e.image for e in ex] == [layer.image for layer in layers]  # each exactly once
     for e, layer in zip(ex, layers, strict=True):
         assert e.z == pytest.approx(layer.z, abs=1e-6)
-        # printer time: the dwell, within 2 %, plus the idle gaps between the 0.25 s pieces:
-        # on a clock 1e5 times fast a piece takes 2.5 us, so each gap is the host's whole
-        # round trip (real time, ~1-6 ms); at real speed the queued next piece hides it
-        pieces = math.ceil(layer.exposure_s / 0.25)
-        assert layer.exposure_s <= e.duration < layer.exposure_s * 1.02 + pieces * 0.01
+        # host-timed: light-on to light-off as the printer saw them, within 2 % plus the
+        # slack of one lost light line (30 ms) and a pty round trip on a loaded machine;
+        # test_exposure_accuracy_at_real_speed checks 2 % alone
+        assert abs(e.duration - layer.exposure_s) < layer.exposure_s * 0.02 + 0.045
     assert not m.light_on
     assert not any(ev.data.get("light") for ev in m.events if ev.kind == "z")  # no move lit
 
@@ -124,7 +123,7 @@ def test_pulled_cable_mid_upload(archives, tmp_path):
 
 def test_pulled_cable_mid_print_turns_light_off(archives, tmp_path):
     job = read_archive(archives["job200"])
-    with MockPrinter(tmp_path, "disconnect-lines=2000", time_scale=1e5) as m:
+    with MockPrinter(tmp_path, "disconnect-lines=600", time_scale=1e5) as m:
         s = connect(m.port, serial_cfg())
         runner = PrintRunner(s.link, job)
         with pytest.raises(PrinterError, match="connection to the printer lost") as e:
@@ -133,8 +132,8 @@ def test_pulled_cable_mid_print_turns_light_off(archives, tmp_path):
         assert "could not turn the light off" in str(e.value)  # the host says so honestly
         assert m.wait_disconnected()
         assert not m.light_on
-        # 2 burn-in layers of 240 pieces, then ~128 lines a layer: the cable goes in layer ~14
-        assert 8 < runner.layers_done < 20
+        # 7 lines a layer (6 + the M400 that ends it) after the start: cable near layer 85
+        assert 60 < runner.layers_done < 100
 
 
 def test_host_loss_with_light_on_switches_it_off(archives, tmp_path):

@@ -8,7 +8,6 @@ lift the platform by the profile's lift distance, before the error is reported.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import threading
 import time
@@ -38,7 +37,8 @@ class PrintStopped(PrinterError):
         self.signal_name = signal_name
 
 
-MAX_DWELL_MS = 250  # light-on waits are cut into pieces this long (3 in flight: 0.75 s stop)
+MAX_DWELL_MS = 500  # other light-on waits are cut into pieces this long (the stop latency)
+ACK_SLACK_S = 0.03  # how late an ok may be, while the light is on, before the link probes
 
 
 def is_light_on(cmd: str) -> bool:
@@ -66,10 +66,10 @@ def dwell_chunks(cmd: str, max_ms: int = MAX_DWELL_MS) -> list[str]:
 class PrintRunner:
     """Stream ``job`` through ``link`` one layer at a time, each closed by ``M400`` + ``ok``.
 
-    While the light is on, each ``G4`` goes out in pieces of at most 0.25 s, three lines in
-    flight (:meth:`MarlinLink.pipelined`), so the printer times the exposure without gaps and
-    a stop (:meth:`request_stop`, from a signal handler) reaches the printer's queue within
-    one 50 ms poll: its ``M106 S0`` runs after at most three pieces (0.75 s).
+    A layer's ``M106 S255`` / ``G4`` … / ``M106 S0`` runs as a host-timed exposure
+    (:meth:`MarlinLink.expose`): the off line goes out at the planned time, or within the
+    link's 50 ms poll of :meth:`request_stop` (called from a signal handler), so a stop never
+    waits out an exposure. Any other light-on wait goes out in pieces of at most 0.5 s.
     """
 
     def __init__(
@@ -92,7 +92,6 @@ class PrintRunner:
         self.layers_done = 0
         self.stop_report = ""
         self._stop = threading.Event()
-        self._pipe: contextlib.AbstractContextManager[None] | None = None
         self.stop_signal = ""
 
     def request_stop(self, signal_name: str = "SIGINT") -> None:
@@ -108,26 +107,28 @@ class PrintRunner:
         self.link.send(cmd)
 
     def _run_layer(self, layer: Layer) -> None:
-        light = False
-        for cmd in layer.commands:
-            if is_light_on(cmd) and not light:
-                light = True
-                self.link.drain()  # the exposure starts from an idle printer
-                self._pipe = self.link.pipelined(3)
-                self._pipe.__enter__()
-            if light and command_word(cmd) == "G4":
-                for piece in dwell_chunks(cmd):
-                    self._send(piece)
+        cmds = layer.commands
+        i = 0
+        while i < len(cmds):
+            cmd = cmds[i]
+            if not is_light_on(cmd):
+                self._send(cmd)
+                i += 1
                 continue
-            self._send(cmd)
-            if light and is_light_off(cmd):
-                light = False
-                self._end_pipe()
-
-    def _end_pipe(self) -> None:
-        if self._pipe is not None:
-            pipe, self._pipe = self._pipe, None
-            pipe.__exit__(None, None, None)
+            j = i + 1
+            while j < len(cmds) and command_word(cmds[j]) == "G4":
+                j += 1
+            if j < len(cmds) and is_light_off(cmds[j]):
+                planned = sum(dwell_s(c) for c in cmds[i + 1 : j])
+                self.link.expose(cmd, planned, cmds[j], slack_s=ACK_SLACK_S)
+                i = j + 1
+                continue
+            # light on with something else before the off: printer-timed, in short pieces
+            self.link.send(cmd, timeout_s=ACK_SLACK_S)
+            for wait in cmds[i + 1 : j]:
+                for piece in dwell_chunks(wait):
+                    self.link.send(piece, timeout_s=dwell_s(piece) + ACK_SLACK_S)
+            i = j
 
     def run(self, resume_from_layer: int = 1) -> PrintResult:
         """Print layers ``resume_from_layer`` (1-based) to the last; safe stop on any failure."""
@@ -152,7 +153,6 @@ class PrintRunner:
                 self._send(cmd)
             self.link.command("M400")
         except StopRequested:
-            self._end_pipe()
             self.stop_report = self.safe_stop()
             k = self.layers_done + 1
             raise PrintStopped(
@@ -161,7 +161,6 @@ class PrintRunner:
                 self.stop_signal,
             ) from None
         except (Exception, KeyboardInterrupt) as e:
-            self._end_pipe()
             self.stop_report = self.safe_stop()
             if isinstance(e, PrinterError) and self.stop_report:
                 raise PrinterError(f"{e}; {self.stop_report}") from None

@@ -13,8 +13,7 @@ import logging
 import re
 import time
 from collections import OrderedDict, deque
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -23,6 +22,7 @@ from dlpprep.printer.replies import (
     Kind,
     classify,
     ok_line_number,
+    rejected_line,
     resend_number,
     wanted_after_error,
 )
@@ -179,6 +179,7 @@ class Reply:
     urgent: bool = False  # transmitted past the window (light off, stop)
     sends: int = 0
     sent_at: float = 0.0  # link clock at the last transmission
+    ok_at: float | None = None  # link clock when its own ok arrived (not a probe's)
     covers: list[Reply] = field(default_factory=list)  # lines a probe's ok answers for
 
 
@@ -190,7 +191,6 @@ class StopRequested(Exception):  # noqa: N818 - a request, not an error
     """A stop was requested (signal) while the link was waiting; the caller stops safely."""
 
 
-PIECE_SLACK_S = 0.1  # how late a pipelined exposure piece's ok may be before a probe
 PROBE = "M105"  # harmless on every firmware; answers at once (OctoPrint's timeout probe)
 
 
@@ -235,6 +235,7 @@ class MarlinLink:
         self.on_line = on_line
         self.clock = clock
         self.should_stop: Callable[[], bool] | None = None
+        self.stop_poll_s = 0.05  # how often a wait looks at should_stop (the stop latency)
         self.stats = LinkStats()
         self.operational = False
         self.last_words: deque[str] = deque(maxlen=6)
@@ -245,7 +246,7 @@ class MarlinLink:
         self._next_send = 1
         self._deadline = 0.0
         self._tries = 0
-        self._swallow_ok = 0
+        self._skip_ok = False  # the next line, if ok, answers a resend request (Marlin)
         self._comm_error: str | None = None
         self._stale = 0  # rejections still to come for lines sent behind a rejected one
         self._rewound_to = -1
@@ -253,7 +254,6 @@ class MarlinLink:
         self._loop_count = 0
         self._urgent_open = 0
         self._resetting = False
-        self._pipelined = False
         self._z: float | None = None
         self._feed = 0.0
         self._motion_s = 0.0
@@ -265,13 +265,60 @@ class MarlinLink:
         self._history.clear()
         self._outstanding.clear()
         self._pending.clear()
-        self._swallow_ok = self._stale = 0
+        self._skip_ok, self._stale = False, 0
         self._next_n = self._next_send = 0
         self._resetting = True
         try:
             return self.command("M110 N0")
         finally:
             self._resetting = False
+
+    def detect_dialect(self, grace_s: float = 0.3) -> str:
+        """Learn how the firmware answers a damaged line, before anything depends on it.
+
+        Sends ``N<next> M105`` with a wrong checksum: Marlin-like firmware rejects it
+        (``Resend:``, then ``ok`` or not: ``resend_ok``); firmware that answers ``ok`` or
+        nothing does not check lines (Klipper ignores ``N`` and ``*``, RepRapFirmware drops a
+        bad line silently), so a timeout there re-sends instead of probing (``line_checks``).
+        """
+        for _ in range(3):  # silence may be a lost line: ask again
+            answer = self._damaged_line_answer(grace_s)
+            if answer != "drops damaged lines":
+                return answer
+        self.line_checks = False
+        return answer
+
+    def _damaged_line_answer(self, grace_s: float) -> str:
+        self.drain()
+        body = f"N{self._next_n} {PROBE}"
+        self.ch.write(f"{body}*{(checksum(body) + 1) % 256}\n".encode("ascii"))
+        deadline = self.clock() + grace_s
+        resend = ok = rejected = False
+        after_resend: bool | None = None
+        while (left := deadline - self.clock()) > 0:
+            line = self.ch.readline(left)
+            if line is None:
+                break
+            kind = classify(line)
+            if resend and after_resend is None:
+                after_resend = kind is Kind.OK
+            if kind is Kind.RESEND:
+                resend = True
+            elif kind in (Kind.RESEND_ERROR, Kind.RECOVERABLE):
+                rejected = True
+            elif kind is Kind.OK and not (resend or rejected):
+                ok = True
+            elif kind is Kind.FATAL:
+                raise PrinterError(f"printer reported an error: {line.strip()}")
+        if resend or rejected:
+            self.line_checks = True
+            if resend:
+                self.resend_ok = bool(after_resend)
+            return "resend+ok" if self.resend_ok else "resend"
+        if ok:
+            self.line_checks = False
+            return "executes damaged lines"
+        return "drops damaged lines"
 
     def send(self, cmd: str, *, urgent: bool = False, timeout_s: float | None = None) -> Reply:
         """Queue ``cmd`` (``urgent``: ahead of queued lines, past the window); transmit."""
@@ -302,21 +349,40 @@ class MarlinLink:
     def next_line_number(self) -> int:
         return self._next_n
 
-    @contextmanager
-    def pipelined(self, depth: int = 3) -> Iterator[None]:
-        """Keep ``depth`` lines in flight inside the block (exposure waits run back to back).
+    def expose(self, on_cmd: str, seconds: float, off_cmd: str, *, slack_s: float) -> float:
+        """Light on for ``seconds`` timed by the host, then off; returns the host-timed length.
 
-        The next ``G4`` piece is already in the printer's buffer when the current one ends, so
-        a lost or late ``ok`` does not stretch an exposure; Marlin buffers 4 commands (BUFSIZE).
+        The light goes on only once every earlier line is done (the printer is idle), its
+        verdict is due within ``slack_s`` (else probed), the timing starts again if the
+        printer rejected it (the light never came on), and the off line goes out past the
+        window at ``seconds`` after the light-on went out, or at once on a stop request.
+        Raises :class:`StopRequested` after the light is off if a stop cut it short.
         """
-        old = self.window
-        self.window = max(old, depth)
-        self._pipelined = True
-        try:
-            yield
-        finally:
-            self.window = old
-            self._pipelined = False
+        self.drain()
+        on = self.send(on_cmd, timeout_s=slack_s)
+        t_on = on.sent_at
+        off: Reply | None = None
+        stopped = False
+        while off is None or not off.done:
+            # the light is on from when the printer answered (a busy printer may take
+            # its time), or from the transmission if that ok was lost; a rejected
+            # light-on clears ok_at and is timed again from its next transmission
+            t_on = on.ok_at if on.ok_at is not None else on.sent_at
+            stopped = stopped or self._stop_requested()
+            if off is None and (stopped or (on.done and self.clock() >= t_on + seconds)):
+                off = self.send(off_cmd, urgent=True, timeout_s=slack_s)
+            elif off is None:
+                until = t_on + seconds if on.done else None
+                self._pump(self._exposure_event(on), until=until, check_stop=False)
+            else:
+                self._pump(lambda o=off: o.done, check_stop=False)
+        if stopped:
+            raise StopRequested()
+        return off.sent_at - t_on
+
+    def _exposure_event(self, on: Reply) -> Callable[[], bool]:
+        sends, done = on.sends, on.done
+        return lambda: self._stop_requested() or on.sends != sends or on.done != done
 
     # -- internals --------------------------------------------------------------------------
 
@@ -330,10 +396,6 @@ class MarlinLink:
             move = self._move_s(cmd)
             self._motion_s += move
             return self.timeout_s + move
-        if word == "G4" and self._pipelined:
-            # back-to-back exposure pieces: the head's ok is due one dwell after the previous
-            # ok, so a lost ok is noticed within PIECE_SLACK_S instead of a whole timeout
-            return dwell_s(cmd) + PIECE_SLACK_S
         if word in SYNC_COMMANDS:
             t, self._motion_s = self.timeout_s + self._motion_s + dwell_s(cmd), 0.0
             return t
@@ -410,7 +472,7 @@ class MarlinLink:
             wait = max(0.0, self._deadline - now) if self._outstanding else 0.5
             if until is not None:
                 wait = min(wait, until - now)
-            line = self.ch.readline(min(wait, 0.05 if self.should_stop else 0.5))
+            line = self.ch.readline(min(wait, self.stop_poll_s if self.should_stop else 0.5))
             if line is None:
                 if self._outstanding and self.clock() >= self._deadline:
                     self._on_timeout()
@@ -426,6 +488,9 @@ class MarlinLink:
         if self.on_line:
             self.on_line(line)
         kind = classify(line)
+        skip, self._skip_ok = self._skip_ok, False
+        if kind is Kind.OK and skip:
+            return  # Marlin's ok right after 'Resend:' belongs to the request, not a line
         if kind is Kind.RESEND:
             m = resend_number(line)
             if m is not None:
@@ -433,8 +498,14 @@ class MarlinLink:
         elif kind is Kind.OK:
             self._on_ok(line)
         elif kind is Kind.BUSY:
+            # alive and working: the next sign of life is due within Marlin's keepalive
+            # interval (2 s), so even a line with a short timeout waits a whole timeout_s
             self.stats.busy += 1
-            self._arm()
+            self._tries = 0
+            if self._outstanding:
+                r = self._history.get(self._outstanding[0])
+                wait = max(r.timeout_s if r else 0.0, self.timeout_s)
+                self._deadline = self.clock() + wait
         elif kind is Kind.RESEND_ERROR:
             self._comm_error = line
             self.stats.errors += 1
@@ -462,7 +533,7 @@ class MarlinLink:
         if want is not None:
             self._on_resend(want, implied=True)
         elif self._outstanding:
-            self._on_ok("ok")  # OctoPrint: push on; the next line provokes a fitting resend
+            self._ack("ok-assumed")  # OctoPrint: push on; the next line provokes a resend
 
     def _on_wait(self) -> None:
         """Marlin's idle ``wait`` while a line is open: that line or its ok was lost."""
@@ -480,9 +551,6 @@ class MarlinLink:
             if want is not None:
                 self._on_resend(want, implied=True)
                 return
-        if self._swallow_ok:
-            self._swallow_ok -= 1
-            return
         self._tries = 0
         self._stale = 0
         n = ok_line_number(line)
@@ -496,6 +564,8 @@ class MarlinLink:
         n = self._outstanding.popleft()
         r = self._history.get(n)
         if r is not None:
+            if not r.done and line != "ok-assumed":
+                r.ok_at = self.clock()
             for done in [r, *r.covers]:
                 if not done.done:
                     done.done, done.ok = True, line
@@ -508,8 +578,13 @@ class MarlinLink:
 
     def _on_resend(self, m: int, implied: bool = False) -> None:
         self.stats.resend_requests += 1
-        self._comm_error = None
+        err, self._comm_error = self._comm_error, None
         self._tries = 0
+        got = rejected_line(err) if err else None
+        if got is not None and self._outstanding and got != self._outstanding[0]:
+            # the error names the line it rejected: an old duplicate still in flight, not ours
+            self._ignore(implied)
+            return
         if self._resetting:
             m = 0  # the printer still counts from its old numbering: M110 again
         if self._stale and m == self._rewound_to:
@@ -519,11 +594,11 @@ class MarlinLink:
             self._ignore(implied)
             return
         head = self._outstanding[0] if self._outstanding else self._next_send
-        if m > head or m > self._next_send:
+        if m > head or m >= self._next_send:
             # the printer has everything before m: the verdict on a duplicate we sent
             # (OctoPrint: "the printer got N-1 twice from us"), or a garbled number
             while self._outstanding and self._outstanding[0] < min(m, self._next_send):
-                self._ack("ok")
+                self._ack("ok-assumed")
             self._ignore(implied)
             return
         if m not in self._history:
@@ -543,6 +618,8 @@ class MarlinLink:
         self._rewound_to = m
         for n in range(m, self._next_n):
             r = self._history.get(n)
+            if r is not None:
+                r.ok_at = None  # the printer lacks it: any ok we counted was not its own
             if r is not None and r.done:
                 r.done = False  # we had assumed it acknowledged (timeout): it goes again
                 if r.urgent:
@@ -575,7 +652,7 @@ class MarlinLink:
             if self.resend_ok is None:
                 self.resend_ok = False
         elif self.resend_ok:
-            self._swallow_ok += 1
+            self._skip_ok = True
 
     def _on_timeout(self) -> None:
         self.stats.timeouts += 1
@@ -588,7 +665,6 @@ class MarlinLink:
                 f"no answer to line {first.n} ({first.cmd!r}) after {self.retries} retries; "
                 f"last words from the printer: {self._words()}"
             )
-        self._swallow_ok = 0
         if r.sends > 1 or not self.line_checks or self._resetting:
             # a re-sent line (OctoPrint: "resending same line again"), or firmware that
             # cannot tell us what it lacks: send the line again

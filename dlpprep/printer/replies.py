@@ -99,6 +99,7 @@ RULES: tuple[Rule, ...] = (
 _RESEND_N = re.compile(r"^(?:resend|rs)\b\s*:?\s*(?:n\s*:?\s*)?(\d+)", re.IGNORECASE)
 _LAST_LINE = re.compile(r"last\s*line\s*:?\s*(\d+)", re.IGNORECASE)
 _EXPECTED = re.compile(r"expected\s+line\s*:?\s*(\d+)", re.IGNORECASE)
+_GOT = re.compile(r"expected\s+line\s*:?\s*\d+\s+got\s+(\d+)", re.IGNORECASE)
 _OK_N = re.compile(r"^ok\s+N:?(\d+)\b", re.IGNORECASE)
 
 
@@ -135,4 +136,10 @@ def wanted_after_error(line: str) -> int | None:
 def ok_line_number(line: str) -> int | None:
     """The line number an ADVANCED_OK ``ok N5 P15 B3`` acknowledges, if it says."""
     m = _OK_N.match(line.strip())
+    return int(m.group(1)) if m else None
+
+
+def rejected_line(line: str) -> int | None:
+    """The line number a rejection names as received (``expected line 23 got 22`` → 22)."""
+    m = _GOT.search(line)
     return int(m.group(1)) if m else None

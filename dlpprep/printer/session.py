@@ -91,6 +91,7 @@ def connect(url: str, serial_cfg, *, baud: int | None = None, greet_s: float = 2
         link.operational = True
         fw = parse_firmware(reply.lines)
         log.info("printer: %s", fw.get("FIRMWARE_NAME", "unknown firmware"))
+        log.info("damaged lines: %s", link.detect_dialect())
         return Session(transport, link, fw, messages)
     except BaseException:
         transport.close()

@@ -1,0 +1,93 @@
+"""Seeded fault-model fuzzing of the link against an in-process printer on a virtual clock.
+
+The printer (:mod:`dlpprep.sim.linesim`) answers in Marlin's, Marlin 1.x/Prusa's, OctoPrint's
+virtual printer's and ADVANCED_OK's words; the faults are only recoverable ones, so every run
+must expose every layer exactly once, in order, within 2 % of its planned time, and finish.
+"""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from dlpprep.printer.gcode import parse_gcode
+from dlpprep.printer.job import PrintRunner
+from dlpprep.printer.protocol import MarlinLink
+from dlpprep.sim.linesim import DIALECTS, FaultModel, VirtualPrinter
+from dlpprep.sim.synthetic import job_gcode
+
+JOB = parse_gcode(job_gcode(50, exposure_s=5.0, burn_in_layers=1, burn_in_s=10.0, wait_s=0.5))
+
+
+def print_once(printer: VirtualPrinter, job=JOB) -> MarlinLink:
+    link = MarlinLink(printer, timeout_s=1.0, resend_grace_s=0.05, clock=printer.clock)
+    link.stop_poll_s = 0.5  # nothing asks to stop here; fewer idle polls of the virtual clock
+    faults, printer.faults = printer.faults, FaultModel()  # the handshake on a clean line
+    link.reset_line_numbers()
+    link.operational = True
+    style = "resend+ok" if DIALECTS[printer.dialect]["resend_ok"] else "resend"
+    assert link.detect_dialect() == style and link.line_checks
+    printer.faults = faults
+    PrintRunner(link, job).run()
+    return link
+
+
+def check(printer: VirtualPrinter, job=JOB) -> None:
+    images = [e.image for e in printer.exposures]
+    assert images == [layer.image for layer in job.layers]  # each exactly once, in order
+    for e, layer in zip(printer.exposures, job.layers, strict=True):
+        assert abs(e.duration - layer.exposure_s) <= 0.02 * layer.exposure_s, (layer, e)
+    assert printer.light_since is None
+
+
+@pytest.mark.parametrize("seed", range(0, 1000, 100))
+def test_fuzz_block(seed):
+    """1000 seeded runs in 10 blocks: random fault mixes over every dialect."""
+    for s in range(seed, seed + 100):
+        rng = random.Random(s)
+        p = VirtualPrinter(
+            dialect=rng.choice(sorted(DIALECTS)), faults=FaultModel.random(rng), seed=s
+        )
+        try:
+            print_once(p)
+            check(p)
+        except Exception as e:  # name the seed: the run is reproducible from it
+            raise AssertionError(f"seed {s} ({p.dialect}, {p.faults}): {e}") from e
+
+
+def test_issue_transcript_missing_line_number_at_light_off_then_timeouts():
+    """OctoPrint's virtual printer: 'No Line Number with checksum' (no ok, no resend) on the
+    light-off line of layer 1, then lost oks; the old host took the duplicate's verdict
+    ('expected line 23 got 22' + 'Resend: 23') as fatal. Now the print completes."""
+
+    class Transcript(VirtualPrinter):
+        def _arrive(self, raw, t):
+            if self._once and raw.split(" ", 1)[-1].startswith("M106 S0*"):
+                self._once = False
+                raw = raw.split(" ", 1)[1]  # the N of the light-off line is lost
+                self._lose_oks = 2
+            super()._arrive(raw, t)
+
+        def _say(self, t, *lines):
+            for line in lines:
+                if line == "ok" and self._lose_oks and not self._once:
+                    self._lose_oks -= 1  # the next oks vanish: the host times out twice
+                    continue
+                super()._say(t, line)
+
+    p = Transcript(dialect="octoprint-virtual")
+    p._once, p._lose_oks = True, 0
+    job = parse_gcode(job_gcode(6, exposure_s=2.0, burn_in_layers=1, burn_in_s=4.0))
+    link = print_once(p, job)
+    check(p, job)
+    assert link.stats.errors >= 1 and link.stats.timeouts >= 1
+    assert [c for c in p.executed if c.startswith("M106 S0")].count("M106 S0") >= 6
+
+
+@pytest.mark.parametrize("dialect", sorted(DIALECTS))
+def test_each_dialect_clean_and_noisy(dialect):
+    p = VirtualPrinter(dialect=dialect, faults=FaultModel(garble=0.05, lost_ok=0.02), seed=7)
+    link = print_once(p)
+    check(p)
+    assert link.stats.resend_requests > 0 and link.stats.timeouts > 0
