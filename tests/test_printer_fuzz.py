@@ -44,16 +44,23 @@ def check(printer: VirtualPrinter, job=JOB) -> None:
 @pytest.mark.parametrize("seed", range(0, 1000, 100))
 def test_fuzz_block(seed):
     """1000 seeded runs in 10 blocks: random fault mixes over every dialect."""
+    seen = {"resend_requests": 0, "timeouts": 0, "errors": 0, "busy": 0, "ignored_resends": 0}
+    worst = 0.0
     for s in range(seed, seed + 100):
         rng = random.Random(s)
         p = VirtualPrinter(
             dialect=rng.choice(sorted(DIALECTS)), faults=FaultModel.random(rng), seed=s
         )
         try:
-            print_once(p)
+            link = print_once(p)
             check(p)
         except Exception as e:  # name the seed: the run is reproducible from it
             raise AssertionError(f"seed {s} ({p.dialect}, {p.faults}): {e}") from e
+        for k in seen:
+            seen[k] += getattr(link.stats, k)
+        worst = max(worst, *(abs(e.duration / 5.0 - 1) for e in p.exposures[1:]))
+    assert all(seen.values()), seen  # the faults did strike, of every kind the link counts
+    print(f"seeds {seed}..{seed + 99}: {seen}, worst exposure error {worst:.2%}")
 
 
 def test_issue_transcript_missing_line_number_at_light_off_then_timeouts():

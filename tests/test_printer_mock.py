@@ -191,3 +191,24 @@ def test_stored_job_runs_and_is_followed(archives, tmp_path):
         s.close()
         assert res.completed and seen
         assert len(m.exposures) == 200 and not m.light_on
+
+
+@pytest.mark.parametrize("faults", ["", "resend=3,seed=4"])
+def test_exposure_accuracy_at_real_speed(tmp_path, faults):
+    """A printer whose G4 and moves take real time: each exposure within 2 % at its end."""
+    arc = write_archive(
+        tmp_path / "acc.zip", 2, exposure_s=2.0, burn_in_layers=0, lift_mm=0.5,
+        lift_speed=600.0, retract_speed=600.0, wait_s=0.1,
+    )  # fmt: skip
+    job = read_archive(arc)
+    with MockPrinter(tmp_path / "store", faults, time_scale=1.0) as m:
+        s = connect(m.port, serial_cfg())
+        try:
+            PrintRunner(s.link, job).run()
+        finally:
+            s.close()
+        assert [e.image for e in m.exposures] == ["1.png", "2.png"]
+        for e in m.exposures:
+            assert abs(e.duration - 2.0) < 0.04, e  # 2 % of 2 s, measured by the printer
+        if faults:
+            assert m.stats["spurious_resends"] >= 3
