@@ -27,6 +27,8 @@ try:  # pyserial's posix flush() lets termios.error (not an OSError) escape when
 except ImportError:  # Windows
     _PORT_ERRORS = (serial.SerialException, OSError)
 
+PORT_TIMEOUT_S = 0.02  # pyserial's read timeout: the longest a read blocks
+
 LOST = (
     "connection to the printer lost ({detail}); check the cable and that the printer is on, "
     "then run the command again"
@@ -87,6 +89,13 @@ class SerialTransport:
         # the port's own timeout stays fixed (setting it reconfigures a tty); loop instead
         try:
             waiting = self.port.in_waiting
+            if not waiting and timeout < PORT_TIMEOUT_S:
+                # a read would block for the port's whole timeout: wait only what is asked
+                # (an exposure's light-off is timed through this wait)
+                time.sleep(max(0.0, timeout))
+                waiting = self.port.in_waiting
+                if not waiting:
+                    return False
             chunk = self.port.read(max(1, waiting))
         except (*_PORT_ERRORS, TypeError) as e:
             # pyserial raises SerialException with "returned no data" when a pty or USB
@@ -162,7 +171,7 @@ def open_port(
             bytesize=bytesize,
             parity=parity,
             stopbits=stopbits,
-            timeout=0.02,
+            timeout=PORT_TIMEOUT_S,
             write_timeout=write_timeout_s,
             exclusive=True if not url.startswith(("socket:", "loop:", "rfc2217:")) else None,
         )
