@@ -214,3 +214,33 @@ def test_signal_during_exposure_turns_light_off_within_1_5_s(short_job, tmp_path
         )
         assert m.z_moves()[-1] == pytest.approx(5.05)  # layer z + the profile's 5 mm lift
         print(f"{name}: light off {latency:.3f} s after the signal")
+
+
+def test_sigterm_during_upload_cancels_with_one_line(tmp_path):
+    big = write_archive(tmp_path / "big.zip", 5, pad_to=3_000_000)
+    with MockPrinter(tmp_path / "store") as m:
+        p = subprocess.Popen(
+            [*DLPPREP, "upload", str(big), "--port", m.port],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            deadline = time.monotonic() + 30
+            while m.stats["bytes_in"] < 200_000 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert m.stats["bytes_in"] >= 200_000, "the upload did not start"
+            p.send_signal(signal.SIGTERM)
+            _, err = p.communicate(timeout=20)
+        finally:
+            if p.poll() is None:
+                p.kill()
+        assert p.returncode == 128 + signal.SIGTERM, err
+        assert err.strip().splitlines()[-1] == (
+            "error: upload stopped by SIGTERM; the printer keeps no partial file "
+            "(run the upload again)"
+        )
+        deadline = time.monotonic() + 5
+        while m.stats["aborted_uploads"] == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert m.files() == {} and m.stats["aborted_uploads"] == 1

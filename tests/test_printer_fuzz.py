@@ -10,10 +10,12 @@ from __future__ import annotations
 import random
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from dlpprep.printer.gcode import parse_gcode
-from dlpprep.printer.job import PrintRunner
-from dlpprep.printer.protocol import MarlinLink
+from dlpprep.printer.job import PrintRunner, dwell_chunks
+from dlpprep.printer.protocol import MarlinLink, dwell_s
 from dlpprep.sim.linesim import DIALECTS, FaultModel, VirtualPrinter
 from dlpprep.sim.synthetic import job_gcode
 
@@ -98,3 +100,22 @@ def test_each_dialect_clean_and_noisy(dialect):
     link = print_once(p)
     check(p)
     assert link.stats.resend_requests > 0 and link.stats.timeouts > 0
+
+
+@given(st.integers(0, 600_000))
+def test_dwell_chunks_keep_the_total(ms):
+    pieces = dwell_chunks(f"G4 P{ms}")
+    total = round(sum(dwell_s(p) for p in pieces) * 1000)
+    assert total == ms and all(dwell_s(p) <= 0.5 for p in pieces)
+
+
+def test_light_on_with_other_commands_is_printer_timed_in_pieces():
+    job = parse_gcode(job_gcode(2, exposure_s=1.0, burn_in_layers=0))
+    for layer in job.layers:  # an image change while the light is on: not a plain exposure
+        i = layer.commands.index("M106 S255")
+        layer.commands[i + 1 : i + 2] = ["G4 P1200", f'M6054 "{layer.image}"', "G4 P300"]
+    p = VirtualPrinter()
+    print_once(p, job)
+    assert p.executed.count("G4 P500") == 4 and p.executed.count("G4 P200") == 2
+    for e in p.exposures:  # printer-timed: the waits plus a line time per piece
+        assert 1.5 <= e.duration < 1.5 * 1.02

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import hashlib
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
 from dlpprep.errors import PrinterError
 from dlpprep.printer.gcode import read_archive
-from dlpprep.printer.job import PrintRunner, run_stored
+from dlpprep.printer.job import PrintRunner, PrintStopped, run_stored
 from dlpprep.printer.session import connect
 from dlpprep.printer.upload import upload
 from dlpprep.profiles import load_printer
@@ -212,3 +214,37 @@ def test_exposure_accuracy_at_real_speed(tmp_path, faults):
             assert abs(e.duration - 2.0) < 0.04, e  # 2 % of 2 s, measured by the printer
         if faults:
             assert m.stats["spurious_resends"] >= 3
+
+
+def test_stop_during_printer_timed_light_waits_out_one_piece_at_most(tmp_path):
+    """Light on with an image change inside: the printer times it, its G4 really waiting."""
+    arc = write_archive(
+        tmp_path / "pt.zip", 1, exposure_s=4.0, burn_in_layers=0, lift_mm=0.5,
+        lift_speed=600.0, retract_speed=600.0, wait_s=0.1,
+    )  # fmt: skip
+    job = read_archive(arc)
+    layer = job.layers[0]
+    i = layer.commands.index("M106 S255")
+    layer.commands[i + 1 : i + 2] = ["G4 P2000", 'M6054 "1.png"', "G4 P2000"]
+    with MockPrinter(tmp_path / "store", time_scale=1.0) as m:
+        s = connect(m.port, serial_cfg())
+        runner = PrintRunner(s.link, job)
+        asked: list[float] = []
+
+        def stop_later() -> None:
+            while not m.light_on:
+                time.sleep(0.005)
+            time.sleep(1.0)
+            asked.append(m.clock.now())
+            runner.request_stop("SIGTERM")
+
+        t = threading.Thread(target=stop_later, daemon=True)
+        t.start()
+        try:
+            with pytest.raises(PrintStopped, match="stopped by SIGTERM during layer 1/1"):
+                runner.run()
+        finally:
+            s.close()
+        off = [e for e in m.events if e.kind == "light_off"]
+        latency = off[0].t - asked[0]
+        assert 0 <= latency <= 0.5 + 0.1, latency  # the 0.5 s piece under way, plus a line

@@ -1,10 +1,11 @@
 """RepRap/Marlin host line protocol: framing, reply parsing and the resend/ack state machine.
 
-This module knows nothing about ports or jobs: it frames lines (``N<n> <cmd>*<xor>``), classifies
-what the printer says, and keeps the bookkeeping that makes a noisy line lossless: a history of
-sent lines, a window of lines awaiting ``ok``, resend requests in every common spelling, and
-bounded re-provoking when an ``ok`` goes missing. The rules follow what OctoPrint and Pronterface
-do against Marlin, RepRapFirmware and their ancestors.
+This module knows nothing about ports or jobs: it frames lines (``N<n> <cmd>*<xor>``), reads
+what the printer says through the reply table (:mod:`dlpprep.printer.replies`), and keeps the
+bookkeeping that makes a noisy line lossless: a history of sent lines, a window of lines
+awaiting a verdict, resend requests in every common spelling, an ``M105`` probe when an ``ok``
+goes missing, and host-timed exposures. The rules follow OctoPrint's comm layer against
+Marlin, Prusa, RepRapFirmware and Klipper (docs/printer-protocol.md).
 """
 
 from __future__ import annotations

@@ -40,6 +40,24 @@ FIRMWARE = (
 )
 
 
+STAT_KEYS = (
+    "bytes_in",
+    "flipped_bits",
+    "dropped_bytes",
+    "lines",
+    "checksum_errors",
+    "line_number_errors",
+    "spurious_resends",
+    "busy_periods",
+    "delayed_oks",
+    "dropped_oks",
+    "upload_naks",
+    "uploads",
+    "aborted_uploads",
+    "connections",
+)
+
+
 class HostGone(Exception):
     """The host closed the port (or the simulated cable was pulled)."""
 
@@ -220,25 +238,7 @@ class MockPrinter:
         self.events: list[Event] = []
         self.exposures: list[Exposure] = []
         self.received_lines: list[str] = []
-        self.stats: dict[str, int] = {
-            k: 0
-            for k in (
-                "bytes_in",
-                "flipped_bits",
-                "dropped_bytes",
-                "lines",
-                "checksum_errors",
-                "line_number_errors",
-                "spurious_resends",
-                "busy_periods",
-                "delayed_oks",
-                "dropped_oks",
-                "upload_naks",
-                "uploads",
-                "aborted_uploads",
-                "connections",
-            )
-        }
+        self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
         self.z = 0.0
         self.light_on = False
         self.image: str | None = None
