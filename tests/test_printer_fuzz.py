@@ -72,13 +72,16 @@ def test_issue_transcript_missing_line_number_at_light_off_then_timeouts():
 
     class Transcript(VirtualPrinter):
         def _arrive(self, raw, t):
-            if self._once and raw.split(" ", 1)[-1].startswith("M106 S0*"):
+            cmd = raw.split(" ", 1)[-1]
+            self._lit = self._lit or cmd.startswith("M106 S255*")
+            if self._once and self._lit and cmd.startswith("M106 S0*"):  # layer 1's light-off
                 self._once = False
-                raw = raw.split(" ", 1)[1]  # the N of the light-off line is lost
+                raw = cmd  # its N is lost: 'No Line Number with checksum', no ok, no resend
                 self._lose_oks = 2
             super()._arrive(raw, t)
 
         def _say(self, t, *lines):
+            self.said = getattr(self, "said", []) + list(lines)
             for line in lines:
                 if line == "ok" and self._lose_oks and not self._once:
                     self._lose_oks -= 1  # the next oks vanish: the host times out twice
@@ -86,11 +89,13 @@ def test_issue_transcript_missing_line_number_at_light_off_then_timeouts():
                 super()._say(t, line)
 
     p = Transcript(dialect="octoprint-virtual")
-    p._once, p._lose_oks = True, 0
+    p._once, p._lit, p._lose_oks = True, False, 0
     job = parse_gcode(job_gcode(6, exposure_s=2.0, burn_in_layers=1, burn_in_s=4.0))
     link = print_once(p, job)
     check(p, job)
-    assert link.stats.errors >= 1 and link.stats.timeouts >= 1
+    assert not p._once and p._lose_oks == 0  # the error and both lost oks happened
+    assert any(w.startswith("Error: No Line Number with checksum") for w in p.said)
+    assert link.stats.errors >= 1 and link.stats.timeouts >= 2
     assert [c for c in p.executed if c.startswith("M106 S0")].count("M106 S0") >= 6
 
 

@@ -298,3 +298,49 @@ def test_write_that_never_progresses_fails():
 
     with pytest.raises(PrinterError, match="write timeouts"):
         SerialTransport(Dead(), write_retries=3).write(b"x\n")
+
+
+def test_duplicate_verdict_in_octoprint_words_is_not_fatal():
+    """A re-sent line the printer already had: 'expected line 3 got 2' + 'Resend:3' + ok."""
+    state = {"last": 0, "dropped": False, "executed": []}
+
+    def respond(line, ch):
+        f = parse_line(line)
+        if "M110" in f.cmd:
+            state["last"] = f.n
+            return ["ok"]
+        if f.n != state["last"] + 1:
+            return [f"Error: expected line {state['last'] + 1} got {f.n}", "Resend:3", "ok"]
+        state["last"] = f.n
+        state["executed"].append(f.cmd)
+        if f.n == 2 and not state["dropped"]:
+            state["dropped"] = True
+            return []  # executed, but the ok is lost
+        return ["ok"]
+
+    link, ch = make_link(respond, resend_ok=True, line_checks=False)  # re-send, not probe
+    for c in CMDS[:5]:
+        link.send(c)
+    link.drain()
+    assert state["executed"] == CMDS[:5]  # line 2 went twice but ran once
+    assert [s for s in ch.sent if s.startswith("N2 ")] == [frame(2, CMDS[1])] * 2
+    assert link.stats.ignored_resends == 1 and link.stats.timeouts == 1
+
+
+def test_no_line_number_error_resends_at_once_without_a_timeout():
+    """Marlin 1.x: 'Error:No Line Number with checksum, Last Line: 1', no ok, no Resend."""
+    state = {"first": True}
+
+    def respond(line, ch):
+        f = parse_line(line)
+        if f.n == 2 and state["first"]:
+            state["first"] = False
+            return ["Error:No Line Number with checksum, Last Line: 1"]
+        return ["ok"]
+
+    link, ch = make_link(respond, resend_ok=True)
+    for c in CMDS[:4]:
+        link.send(c)
+    link.drain()
+    assert [s for s in ch.sent if s.startswith("N2 ")] == [frame(2, CMDS[1])] * 2
+    assert link.stats.timeouts == 0 and link.stats.errors == 1
