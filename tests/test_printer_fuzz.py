@@ -22,8 +22,10 @@ from dlpprep.sim.synthetic import job_gcode
 JOB = parse_gcode(job_gcode(50, exposure_s=5.0, burn_in_layers=1, burn_in_s=10.0, wait_s=0.5))
 
 
-def print_once(printer: VirtualPrinter, job=JOB) -> MarlinLink:
-    link = MarlinLink(printer, timeout_s=1.0, resend_grace_s=0.05, clock=printer.clock)
+def print_once(printer: VirtualPrinter, job=JOB, window: int = 1) -> MarlinLink:
+    link = MarlinLink(
+        printer, window=window, timeout_s=1.0, resend_grace_s=0.05, clock=printer.clock
+    )
     link.stop_poll_s = 0.5  # nothing asks to stop here; fewer idle polls of the virtual clock
     faults, printer.faults = printer.faults, FaultModel()  # the handshake on a clean line
     link.reset_line_numbers()
@@ -63,6 +65,21 @@ def test_fuzz_block(seed):
         worst = max(worst, *(abs(e.duration / 5.0 - 1) for e in p.exposures[1:]))
     assert all(seen.values()), seen  # the faults did strike, of every kind the link counts
     print(f"seeds {seed}..{seed + 99}: {seen}, worst exposure error {worst:.2%}")
+
+
+@pytest.mark.parametrize("window", [2, 4])
+def test_fuzz_with_lines_in_flight(window):
+    """serial.max_in_flight > 1: 100 more seeded runs each, the same promises."""
+    for s in range(5000, 5100):
+        rng = random.Random(s)
+        p = VirtualPrinter(
+            dialect=rng.choice(sorted(DIALECTS)), faults=FaultModel.random(rng), seed=s
+        )
+        try:
+            print_once(p, window=window)
+            check(p)
+        except Exception as e:
+            raise AssertionError(f"seed {s} window {window} ({p.dialect}, {p.faults}): {e}") from e
 
 
 def test_issue_transcript_missing_line_number_at_light_off_then_timeouts():
