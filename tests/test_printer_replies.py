@@ -24,6 +24,12 @@ CASES = [
     ("ok", Kind.OK, "Marlin/src/gcode/queue.cpp ok_to_send: STR_OK"),
     ("ok N23 P15 B3", Kind.OK, "Marlin queue.cpp ok_to_send with ADVANCED_OK"),
     ("ok T:21.3 /0.0 B:20.9 /0.0", Kind.OK, "Marlin M105 answer (ok with fields)"),
+    (
+        "Error:No thermistors - no temperature",
+        Kind.OK,
+        "Marlin 2.0.x gcode/temp/M105.cpp, no temperature sensor: M105's only answer",
+    ),
+    ("ok T:0", Kind.OK, "Marlin 2.1 gcode/temp/M105.cpp without a temperature sensor"),
     ("Resend: 23", Kind.RESEND, "Marlin queue.cpp flush_and_request_resend: STR_RESEND"),
     ("Resend:23", Kind.RESEND, "OctoPrint virtual_printer/virtual.py _triggerResend"),
     ("rs 23", Kind.RESEND, "RepRapFirmware src/GCodes/GCodes.cpp HandleReply, Marlin mode"),

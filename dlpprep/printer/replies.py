@@ -89,6 +89,13 @@ RULES: tuple[Rule, ...] = (
         f"klippy/gcode.py cmd_default ('// Unknown command:\"'); {OCTOPRINT} ignores them",
     ),
     _rule(
+        r"^error:\s*no thermistors",
+        Kind.OK,
+        "Marlin 2.0.x src/gcode/temp/M105.cpp without HAS_TEMP_SENSOR: "
+        "SERIAL_ERROR_MSG(MSG_ERR_NO_THERMISTORS) is M105's whole answer (M105 says its own "
+        "ok; later versions print 'ok T:0' instead): the probe's answer, never fatal",
+    ),
+    _rule(
         r"^(?:error|fatal):|^!!",
         Kind.FATAL,
         f"{MARLIN_LANG} STR_ERR_KILLED 'Printer halted. kill() called!', STR_ERR_STOPPED; "

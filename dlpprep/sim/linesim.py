@@ -29,6 +29,15 @@ DIALECTS: dict[str, dict] = {
         "resend_ok": True,
         "ok": "ok",
     },
+    "marlin2.0-no-sensor": {  # a DLP board without thermistors: M105.cpp (Marlin 2.0.x)
+        "checksum": "Error:checksum mismatch, Last Line: {last}",
+        "lineno": "Error:Line Number is not Last Line Number+1, Last Line: {last}",
+        "no_n": None,
+        "resend": "Resend: {n}",
+        "resend_ok": True,
+        "ok": "ok",
+        "m105": "Error:No thermistors - no temperature",
+    },
     "marlin1": {  # Marlin 1.x / Prusa-Firmware: gcode_line_error(..., false) without resend
         "checksum": "Error:checksum mismatch, Last Line: {last}",
         "lineno": "Error:Line Number is not Last Line Number+1, Last Line: {last}",
@@ -182,7 +191,8 @@ class VirtualPrinter:
         if self.rng.random() < self.faults.busy:
             self._say(t, "echo:busy: processing")
         if self.rng.random() >= self.faults.lost_ok:
-            self._say(end, w["ok"].format(n=fr.n))
+            m105 = w.get("m105") if command_word(fr.cmd) == "M105" else None
+            self._say(end, m105 or w["ok"].format(n=fr.n))
         if self.rng.random() < self.faults.stale:
             self._resend(end, self.last_n)
 
