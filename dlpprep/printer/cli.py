@@ -194,7 +194,8 @@ def _check_storage(link, profile, archive, port, stored, allow_missing) -> None:
     if files is None:
         click.echo(
             "warning: the printer cannot list its storage; cannot check that the layer "
-            f"images of {want} are on it",
+            f"images of {want} are on it (if it lists with another command, set "
+            "serial.list_command in the printer profile)",
             err=True,
         )
     elif want.lower() not in {f.lower() for f in files}:
