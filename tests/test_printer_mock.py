@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 import hashlib
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
 from dlpprep.errors import PrinterError
 from dlpprep.printer.gcode import read_archive
-from dlpprep.printer.job import PrintRunner, run_stored
-from dlpprep.printer.mock import MockPrinter
+from dlpprep.printer.job import PrintRunner, PrintStopped, run_stored
 from dlpprep.printer.session import connect
-from dlpprep.printer.synthetic import write_archive
 from dlpprep.printer.upload import upload
 from dlpprep.profiles import load_printer
+from dlpprep.sim.mock import MockPrinter
+from dlpprep.sim.synthetic import write_archive
 
 FAST = {"serial": {"timeout_s": 0.3}}
 
@@ -23,7 +25,8 @@ FAST = {"serial": {"timeout_s": 0.3}}
 def archives(tmp_path_factory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("archives")
     return {
-        "job200": write_archive(d / "job200.zip", 200),
+        # host-timed exposures take real time even on the fast mock: keep them short
+        "job200": write_archive(d / "job200.zip", 200, exposure_s=0.02, burn_in_s=0.04),
         "big": write_archive(d / "big.zip", 10, pad_to=5 * 1024 * 1024),
     }
 
@@ -54,14 +57,16 @@ def test_5mb_upload_through_flipped_bits_and_dropped_bytes(archives, tmp_path):
         print(res.summary(), m.stats)
 
 
-def check_layers(m: MockPrinter, job, first: int = 1, slack: float = 0.1) -> None:
+def check_layers(m: MockPrinter, job, first: int = 1) -> None:
     layers = job.layers[first - 1 :]
     ex = m.exposures
     assert [e.image for e in ex] == [layer.image for layer in layers]  # each exactly once
     for e, layer in zip(ex, layers, strict=True):
         assert e.z == pytest.approx(layer.z, abs=1e-6)
-        # printer time: the dwell plus the real latency of the next line (well under 0.1 s)
-        assert layer.exposure_s <= e.duration < layer.exposure_s + slack
+        # host-timed: light-on to light-off as the printer saw them, within 2 % plus the
+        # slack of one lost light line (30 ms) and a pty round trip on a loaded machine;
+        # test_exposure_accuracy_at_real_speed checks 2 % alone
+        assert abs(e.duration - layer.exposure_s) < layer.exposure_s * 0.02 + 0.045
     assert not m.light_on
     assert not any(ev.data.get("light") for ev in m.events if ev.kind == "z")  # no move lit
 
@@ -98,11 +103,10 @@ def test_lost_oks_and_delays_are_recovered(archives, tmp_path):
         finally:
             s.close()
         assert m.stats["dropped_oks"] >= 3
-        assert s.link.stats.timeouts >= m.stats["dropped_oks"] - 1
-        # a lost ok of the light-on line lengthens that exposure by up to the host timeout:
-        # the exposure is timed by the host's lines, one in flight
-        # (+ 0.25 s once, while the link learns whether this firmware sends ok after Resend)
-        check_layers(m, job, slack=0.2 + 0.25 + 0.1)
+        # one probe answers for every line in doubt; lost oks inside an exposure cost nothing
+        # there (the next 0.4 s piece is already queued), so at most one timeout per lost ok
+        assert 1 <= s.link.stats.timeouts <= m.stats["dropped_oks"]
+        check_layers(m, job)
 
 
 def test_pulled_cable_mid_upload(archives, tmp_path):
@@ -121,7 +125,7 @@ def test_pulled_cable_mid_upload(archives, tmp_path):
 
 def test_pulled_cable_mid_print_turns_light_off(archives, tmp_path):
     job = read_archive(archives["job200"])
-    with MockPrinter(tmp_path, "disconnect-lines=503", time_scale=1e5) as m:
+    with MockPrinter(tmp_path, "disconnect-lines=600", time_scale=1e5) as m:
         s = connect(m.port, serial_cfg())
         runner = PrintRunner(s.link, job)
         with pytest.raises(PrinterError, match="connection to the printer lost") as e:
@@ -130,7 +134,8 @@ def test_pulled_cable_mid_print_turns_light_off(archives, tmp_path):
         assert "could not turn the light off" in str(e.value)  # the host says so honestly
         assert m.wait_disconnected()
         assert not m.light_on
-        assert 50 < runner.layers_done < 70
+        # 7 lines a layer (6 + the M400 that ends it) after the start: cable near layer 85
+        assert 60 < runner.layers_done < 100
 
 
 def test_host_loss_with_light_on_switches_it_off(archives, tmp_path):
@@ -188,3 +193,58 @@ def test_stored_job_runs_and_is_followed(archives, tmp_path):
         s.close()
         assert res.completed and seen
         assert len(m.exposures) == 200 and not m.light_on
+
+
+@pytest.mark.parametrize("faults", ["", "resend=3,seed=4"])
+def test_exposure_accuracy_at_real_speed(tmp_path, faults):
+    """A printer whose G4 and moves take real time: each exposure within 2 % at its end."""
+    arc = write_archive(
+        tmp_path / "acc.zip", 2, exposure_s=2.0, burn_in_layers=0, lift_mm=0.5,
+        lift_speed=600.0, retract_speed=600.0, wait_s=0.1,
+    )  # fmt: skip
+    job = read_archive(arc)
+    with MockPrinter(tmp_path / "store", faults, time_scale=1.0) as m:
+        s = connect(m.port, serial_cfg())
+        try:
+            PrintRunner(s.link, job).run()
+        finally:
+            s.close()
+        assert [e.image for e in m.exposures] == ["1.png", "2.png"]
+        for e in m.exposures:
+            assert abs(e.duration - 2.0) < 0.04, e  # 2 % of 2 s, measured by the printer
+        if faults:
+            assert m.stats["spurious_resends"] >= 3
+
+
+def test_stop_during_printer_timed_light_waits_out_one_piece_at_most(tmp_path):
+    """Light on with an image change inside: the printer times it, its G4 really waiting."""
+    arc = write_archive(
+        tmp_path / "pt.zip", 1, exposure_s=4.0, burn_in_layers=0, lift_mm=0.5,
+        lift_speed=600.0, retract_speed=600.0, wait_s=0.1,
+    )  # fmt: skip
+    job = read_archive(arc)
+    layer = job.layers[0]
+    i = layer.commands.index("M106 S255")
+    layer.commands[i + 1 : i + 2] = ["G4 P2000", 'M6054 "1.png"', "G4 P2000"]
+    with MockPrinter(tmp_path / "store", time_scale=1.0) as m:
+        s = connect(m.port, serial_cfg())
+        runner = PrintRunner(s.link, job)
+        asked: list[float] = []
+
+        def stop_later() -> None:
+            while not m.light_on:
+                time.sleep(0.005)
+            time.sleep(1.0)
+            asked.append(m.clock.now())
+            runner.request_stop("SIGTERM")
+
+        t = threading.Thread(target=stop_later, daemon=True)
+        t.start()
+        try:
+            with pytest.raises(PrintStopped, match="stopped by SIGTERM during layer 1/1"):
+                runner.run()
+        finally:
+            s.close()
+        off = [e for e in m.events if e.kind == "light_off"]
+        latency = off[0].t - asked[0]
+        assert 0 <= latency <= 0.5 + 0.1, latency  # the 0.5 s piece under way, plus a line

@@ -1,17 +1,14 @@
-"""``dlpprep upload``, ``dlpprep print`` and ``dlpprep mock-printer``: thin click commands.
+"""``dlpprep upload`` and ``dlpprep print``: thin click commands.
 
-The work is in :mod:`~dlpprep.printer.upload`, :mod:`~dlpprep.printer.job` and
-:mod:`~dlpprep.printer.mock`; this module reads options, shows progress on stderr and prints a
-one-paragraph summary.
+The work is in :mod:`~dlpprep.printer.upload` and :mod:`~dlpprep.printer.job`; this module reads
+options, shows progress on stderr and prints a one-paragraph summary.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import signal
 import sys
-import threading
 import zipfile
 from pathlib import Path
 
@@ -91,11 +88,26 @@ _verb = click.option("-v", "--verbose", count=True, help="log the exchange (-vv:
 @_verb
 def upload(archive, port, name, printer, baud, timeout, no_handshake, verbose) -> None:
     """Put ARCHIVE into the printer's storage (YMODEM, confirmed by the printer's listing)."""
+    from dlpprep.printer.signals import Interrupted, exit_code, on_stop_signals, raise_interrupted
+
+    _verbose(verbose)
+    try:
+        with on_stop_signals(raise_interrupted):
+            _upload(archive, port, name, printer, baud, timeout, no_handshake)
+    except Interrupted as e:
+        click.echo(
+            f"error: upload stopped by {e.signal_name}; the printer keeps no partial file "
+            "(run the upload again)",
+            err=True,
+        )
+        sys.exit(exit_code(e.signal_name))
+
+
+def _upload(archive, port, name, printer, baud, timeout, no_handshake) -> None:
     from dlpprep.printer.session import connect
     from dlpprep.printer.transport import open_for_profile
     from dlpprep.printer.upload import upload as do_upload
 
-    _verbose(verbose)
     if not archive.is_file():
         raise DlpprepError(f"archive not found: {archive}", fix="check the path")
     profile = _profile_for(archive, printer, timeout)
@@ -138,168 +150,128 @@ def upload(archive, port, name, printer, baud, timeout, no_handshake, verbose) -
 @click.argument("archive", type=click.Path(dir_okay=False, path_type=Path))
 @_port
 @click.option("--from-storage", "stored", metavar="NAME", help="start stored job NAME (M23/M24)")
-@click.option("--resume-from-layer", type=int, default=1, metavar="K", help="continue at layer K")
+@click.option(
+    "--resume-from-layer", type=int, default=1, metavar="K", help="continue at layer K (K.png)"
+)
+@click.option(
+    "--allow-missing-images",
+    is_flag=True,
+    help="print even if the printer's storage does not list the archive",
+)
 @_printer
 @_baud
 @_timeout
 @_verb
-def print_job(archive, port, stored, resume_from_layer, printer, baud, timeout, verbose) -> None:
+def print_job(
+    archive, port, stored, resume_from_layer, allow_missing_images, printer, baud, timeout, verbose
+) -> None:
     """Print ARCHIVE: stream its G-code layer by layer, or run a job stored on the printer."""
     from dlpprep.printer.gcode import read_archive
-    from dlpprep.printer.job import PrintRunner, run_stored
+    from dlpprep.printer.job import check_resume
     from dlpprep.printer.session import connect
-    from dlpprep.printer.upload import list_storage
 
     _verbose(verbose)
     job = read_archive(archive)
+    check_resume(resume_from_layer, len(job.layers))  # before anything is sent
     profile = _profile_for(archive, printer, timeout)
     session = connect(port, profile.serial, baud=baud)
-    link = session.link
     try:
-        files = list_storage(link, profile.serial.list_command)
-        want = stored or archive.name
-        if files is None:
-            click.echo(
-                "warning: the printer cannot list its storage; cannot check that the layer "
-                f"images of {want} are on it",
-                err=True,
-            )
-        elif want.lower() not in {f.lower() for f in files}:
-            if stored:
-                raise DlpprepError(
-                    f"the printer has no stored job {stored!r}",
-                    fix=f"stored: {', '.join(files) or 'nothing'}",
-                )
-            click.echo(
-                f"warning: {want} is not in the printer's storage, so M6054 finds no layer "
-                f"images; run 'dlpprep upload {archive} --port {port}' first",
-                err=True,
-            )
+        _check_storage(session.link, profile, archive, port, stored, allow_missing_images)
         if stored:
-            with Progress(
-                TextColumn("print (stored)"),
-                BarColumn(),
-                TimeElapsedColumn(),
-                console=_stderr(),
-                transient=True,
-            ) as bar:
-                task = bar.add_task("print", total=None)
-                res = run_stored(
-                    link,
-                    stored,
-                    on_progress=lambda a, b: bar.update(task, completed=a, total=b),
-                )
-            click.echo(
-                f"stored job {stored} finished in {res.seconds:.0f} s; "
-                f"line protocol: {link.stats.summary()}"
-            )
-            return
-        total = len(job.layers)
-        with Progress(
-            TextColumn("print"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("layers"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=_stderr(),
-            transient=True,
-        ) as bar:
-            task = bar.add_task("print", total=total, completed=resume_from_layer - 1)
-            runner = PrintRunner(
-                link,
-                job,
-                lift_mm=profile.motion.lift_mm,
-                lift_speed_mm_min=profile.motion.lift_speed_mm_min,
-                max_z_mm=profile.build.max_height_mm,
-                on_layer=lambda layer: bar.update(task, completed=layer.number),
-            )
-            try:
-                res = runner.run(resume_from_layer)
-            except KeyboardInterrupt:
-                bar.stop()
-                click.echo(
-                    f"interrupted after layer {runner.layers_done}/{total}: {runner.stop_report}; "
-                    f"continue with --resume-from-layer {runner.layers_done + 1}",
-                    err=True,
-                )
-                sys.exit(130)
-            except DlpprepError as e:
-                raise type(e)(
-                    f"print stopped after layer {runner.layers_done}/{total}: {e} "
-                    f"(continue with --resume-from-layer {runner.layers_done + 1})"
-                ) from None
-        click.echo(
-            f"printed {res.layers_done - resume_from_layer + 1} layers "
-            f"({resume_from_layer}..{res.layers_done} of {total}) in {res.seconds:.1f} s; "
-            f"line protocol: {link.stats.summary()}"
-        )
+            _print_stored(session.link, stored)
+        else:
+            _print_streamed(session.link, job, profile, resume_from_layer)
     finally:
         session.close()
 
 
-@click.command("mock-printer")
-@click.option("--faults", default="", help="fault spec, e.g. flip=10k,drop=50k,resend=40 (docs)")
-@click.option(
-    "--storage",
-    type=click.Path(file_okay=False, path_type=Path),
-    help="folder for uploaded files (default: a temporary one)",
-)
-@click.option("--time-scale", type=float, default=1.0, help="run waits this many times faster")
-@click.option(
-    "--resend-style",
-    type=click.Choice(["no-ok", "ok"]),
-    default="no-ok",
-    help="'ok': follow 'Resend: n' with ok, as older firmware does",
-)
-@click.option("--no-list", is_flag=True, help="answer M20 with 'Unknown command'")
-@click.option(
-    "--log",
-    "log_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="write the event log (JSON) here when the mock exits",
-)
-def mock_printer(faults, storage, time_scale, resend_style, no_list, log_path) -> None:
-    """Run a simulated DLP printer on a pseudo-terminal and print its port path."""
-    from dlpprep.printer.faults import Faults
-    from dlpprep.printer.mock import MockPrinter
+def _check_storage(link, profile, archive, port, stored, allow_missing) -> None:
+    """The layer images (``M6054 "k.png"``) come from the printer's storage: check it has them."""
+    from dlpprep.printer.upload import list_storage
 
-    spec = Faults.parse(faults)
-    m = MockPrinter(
-        storage, spec, time_scale=time_scale, resend_style=resend_style, list_files=not no_list
-    )
-    m.start()
-    click.echo(m.port)
-    sys.stdout.flush()
-    click.echo(f"mock printer on {m.port} (faults: {spec.describe()}); Ctrl-C to stop", err=True)
-    done = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: done.set())
-    try:
-        while not done.wait(0.2):
-            if m.cable_pulled or m.error:
-                break
-    except KeyboardInterrupt:
-        pass
-    finally:
-        stored = m.files()
-        m.stop()
-    ex = m.exposures
-    click.echo(
-        f"mock printer: {len(ex)} exposures, files {stored}, "
-        f"light {'ON' if m.light_on else 'off'}, stats {json.dumps(m.stats)}",
-        err=True,
-    )
-    if log_path:
-        log_path.write_text(
-            json.dumps(
-                {
-                    "events": [{"t": e.t, "kind": e.kind, **e.data} for e in m.events],
-                    "exposures": [vars(x) for x in ex],
-                    "stats": m.stats,
-                    "light_on": m.light_on,
-                },
-                indent=1,
-            )
+    files = list_storage(link, profile.serial.list_command)
+    want = stored or archive.name
+    if files is None:
+        click.echo(
+            "warning: the printer cannot list its storage; cannot check that the layer "
+            f"images of {want} are on it (if it lists with another command, set "
+            "serial.list_command in the printer profile)",
+            err=True,
         )
-    if m.error:
-        raise DlpprepError(f"mock printer failed: {m.error}")
+    elif want.lower() not in {f.lower() for f in files}:
+        if stored:
+            raise DlpprepError(
+                f"the printer has no stored job {stored!r}",
+                fix=f"stored: {', '.join(files) or 'nothing'}",
+            )
+        fix = f"run 'dlpprep upload {archive} --port {port}' first"
+        if not allow_missing:
+            raise DlpprepError(
+                f"{want} is not in the printer's storage, so M6054 would find no layer images",
+                fix=f"{fix}, or pass --allow-missing-images",
+            )
+        click.echo(f"warning: {want} is not in the printer's storage ({fix})", err=True)
+
+
+def _print_stored(link, stored) -> None:
+    from dlpprep.printer.job import run_stored
+
+    with Progress(
+        TextColumn("print (stored)"),
+        BarColumn(),
+        TimeElapsedColumn(),
+        console=_stderr(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("print", total=None)
+        res = run_stored(
+            link, stored, on_progress=lambda a, b: bar.update(task, completed=a, total=b)
+        )
+    click.echo(
+        f"stored job {stored} finished in {res.seconds:.0f} s; "
+        f"line protocol: {link.stats.summary()}"
+    )
+
+
+def _print_streamed(link, job, profile, resume_from_layer) -> None:
+    from dlpprep.printer.job import PrintRunner, PrintStopped
+    from dlpprep.printer.signals import exit_code, on_stop_signals
+
+    total = len(job.layers)
+    with Progress(
+        TextColumn("print"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("layers"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=_stderr(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("print", total=total, completed=resume_from_layer - 1)
+        runner = PrintRunner(
+            link,
+            job,
+            lift_mm=profile.motion.lift_mm,
+            lift_speed_mm_min=profile.motion.lift_speed_mm_min,
+            max_z_mm=profile.build.max_height_mm,
+            on_layer=lambda layer: bar.update(task, completed=layer.number),
+        )
+        try:
+            with on_stop_signals(runner.request_stop):
+                res = runner.run(resume_from_layer)
+        except PrintStopped as e:
+            bar.stop()
+            click.echo(f"error: {e}", err=True)
+            sys.exit(exit_code(e.signal_name))
+        except DlpprepError as e:
+            k = runner.layers_done + 1
+            raise type(e)(
+                f"print stopped during layer {min(k, total)}/{total}: {e} "
+                f"(continue with --resume-from-layer {min(k, total)})"
+            ) from None
+    click.echo(
+        f"printed {res.layers_done - resume_from_layer + 1} layers "
+        f"({resume_from_layer}..{res.layers_done} of {total}) in {res.seconds:.1f} s; "
+        f"line protocol: {link.stats.summary()}"
+    )

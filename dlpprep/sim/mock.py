@@ -6,7 +6,7 @@ numbers, both resend styles), YMODEM receive into a storage folder, and the G-co
 ``M400``, ``M20``/``M23``/``M24``/``M27``). It records what a print would have done: Z positions,
 light on/off with durations, images shown, files stored. Its clock can run fast (``time_scale``)
 so a 200-layer print with 30 s exposures takes well under a second; recorded times are printer
-time. Faults (:mod:`dlpprep.printer.faults`) are injected on request.
+time. Faults (:mod:`dlpprep.sim.faults`) are injected on request.
 
 The pty is opened raw; the mock greets (``start``) only once a host has the port open, and it
 notices a host that closes the port (light off, partial upload discarded), as a real printer
@@ -30,13 +30,31 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from dlpprep.printer.faults import Every, Faults
 from dlpprep.printer.protocol import command_word, dwell_s, param, parse_line
 from dlpprep.printer.ymodem import YmodemError, YmodemReceiver
+from dlpprep.sim.faults import Every, Faults
 
 FIRMWARE = (
     "FIRMWARE_NAME:dlpprep-mock 1.0 (Marlin-compatible) SOURCE_CODE_URL:local "
     "PROTOCOL_VERSION:1.0 MACHINE_TYPE:Perfactory-mock EXTRUDER_COUNT:0"
+)
+
+
+STAT_KEYS = (
+    "bytes_in",
+    "flipped_bits",
+    "dropped_bytes",
+    "lines",
+    "checksum_errors",
+    "line_number_errors",
+    "spurious_resends",
+    "busy_periods",
+    "delayed_oks",
+    "dropped_oks",
+    "upload_naks",
+    "uploads",
+    "aborted_uploads",
+    "connections",
 )
 
 
@@ -220,25 +238,7 @@ class MockPrinter:
         self.events: list[Event] = []
         self.exposures: list[Exposure] = []
         self.received_lines: list[str] = []
-        self.stats: dict[str, int] = {
-            k: 0
-            for k in (
-                "bytes_in",
-                "flipped_bits",
-                "dropped_bytes",
-                "lines",
-                "checksum_errors",
-                "line_number_errors",
-                "spurious_resends",
-                "busy_periods",
-                "delayed_oks",
-                "dropped_oks",
-                "upload_naks",
-                "uploads",
-                "aborted_uploads",
-                "connections",
-            )
-        }
+        self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
         self.z = 0.0
         self.light_on = False
         self.image: str | None = None
