@@ -117,9 +117,16 @@ def test_windowpane_job_reads_back_and_fit_cli_writes_a_resin(tmp_path):
     prof = yaml.safe_load(resin.read_text())
     assert prof["penetration_depth_um"] == pytest.approx(DP, rel=1e-3)
     assert "windowpane fit" in prof["source"]
-    # the written resin loads as a profile; the fit never overwrites a file
+    # the fit replaces a profile it wrote itself, never a file dlpprep did not write
     p = run_cli("calibrate", "fit", csv_path, "--job", out, "-o", resin)
-    assert p.returncode == 2 and "exists" in p.stderr and "Traceback" not in p.stderr
+    assert p.returncode == 0, p.stderr
+    mine = tmp_path / "mine.yaml"
+    mine.write_text("name: my own resin\n")
+    p = run_cli("calibrate", "fit", csv_path, "--job", out, "-o", mine)
+    assert (
+        p.returncode == 2 and "not written by dlpprep" in p.stderr and "Traceback" not in p.stderr
+    )
+    assert mine.read_text() == "name: my own resin\n"
     p = run_cli("calibrate", "fit", csv_path)
     assert p.returncode == 2 and "--job" in p.stderr
 

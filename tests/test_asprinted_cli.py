@@ -200,7 +200,7 @@ def test_irradiance_compensation_through_build(tmp_path, write_job):
 
 
 def test_simulate_terminated_leaves_nothing(built):
-    """SIGTERM while the PNG stack is being written: exit 130, no folder, no staging left."""
+    """SIGTERM while the PNG stack is being written: exit 143, no folder, no staging left."""
     import signal
     import subprocess
     import sys
@@ -220,7 +220,7 @@ def test_simulate_terminated_leaves_nothing(built):
     assert proc.poll() is None, "finished before the signal: make the stack larger"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err
+    assert proc.returncode == 143 and "Traceback" not in err
     assert not target.exists() and not list(d.glob(".killed.*"))
 
 

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -150,35 +148,47 @@ def simulate_archive(
     r0, r1, c0, c1 = design.bbox
     window = (max(0, r0 - g), min(h, r1 + g), max(0, c0 - g), min(w, c1 + g))
     sim = Simulation(model, design, window, source=archive)
-    staging = _staging_dir(output_dir) if output_dir is not None else None
+    staging = _staging_dir(output_dir, (archive.path,)) if output_dir is not None else None
     try:
         _stream(sim, staging, progress)
         if features and design.features is not None:
             sim.features = _predicted_features(sim)
         if staging is not None:
             _write_json(sim, staging)
-            os.rename(staging, output_dir)
-            sim.output_dir = output_dir
+            _publish(staging, Path(output_dir))
+            sim.output_dir = Path(output_dir)
     except BaseException:
         if staging is not None:
-            shutil.rmtree(staging, ignore_errors=True)
+            from dlpprep.safety import TEMPORARIES
+
+            TEMPORARIES.remove(staging)  # this run's staging folder (registered), if still there
         raise
     return sim
 
 
-def _staging_dir(target: Path) -> Path:
-    """A new folder beside ``target`` (refused if ``target`` exists and is not empty)."""
-    target = Path(target)
-    if target.exists() and (not target.is_dir() or any(target.iterdir())):
+def _staging_dir(target: Path, inputs: tuple[Path, ...]) -> Path:
+    """A registered temporary folder beside ``target``, which must be new or an empty folder
+    (never an input, never a folder holding one); removed again if the run fails or is stopped."""
+    from dlpprep.safety import claim_output, make_parents, make_temp_dir
+
+    target = claim_output(target, "folder", inputs=inputs, field="-o")
+    if target.exists() and any(target.iterdir()):
         raise DlpprepError(
             f"{target} exists and is not an empty folder",
             field="-o",
             fix="name a new folder; dlpprep never writes over existing files",
         )
-    if target.exists():
-        target.rmdir()  # empty: replaced by the staged folder in one rename
-    target.parent.mkdir(parents=True, exist_ok=True)
-    return Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
+    make_parents(target)
+    return make_temp_dir(target)
+
+
+def _publish(staging: Path, target: Path) -> None:
+    """Rename the finished prediction onto ``target`` (new, or an empty folder)."""
+    from dlpprep.safety import TEMPORARIES, keep_output
+
+    os.rename(staging, target)  # onto a new name or an empty folder, in one step
+    TEMPORARIES.keep(staging)
+    keep_output(target)
 
 
 def _layers(sim: Simulation, lo: int = 0, hi: int | None = None) -> Iterator[PredictedLayer]:

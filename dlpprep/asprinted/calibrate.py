@@ -158,7 +158,7 @@ def windowpane_job(
     doses = pane_doses(resin.critical_energy_mj_cm2, irr, panes)
     layout = pane_layout(printer, panes, pane_mm)
     rx, ry = printer.resolution
-    plan = PanePlan(doses[0][0], 0, doses[0][0], 0, tuple(t for t, _ in doses))
+    plan = PanePlan(doses[0][0], 0, doses[0][0], 0, times_s=tuple(t for t, _ in doses))
     layer_mm = min(printer.build.layer_heights_um) / 1000.0
     info = {"calibration": {"kind": "windowpane", "resin": resin.id, "panes": []}}
     meta = ArchiveMeta(f"windowpane-{resin.id}", printer, layer_mm, panes, plan, resin.name, info)

@@ -88,10 +88,11 @@ def write_report(sim: Simulation, path: Path) -> None:
         f"{img(layers_png(sim))}"
     )
     from dlpprep.export.common import AtomicFile
+    from dlpprep.safety import sign_output
 
     f = AtomicFile(Path(path))
     try:
-        f.file.write(page.encode("utf-8"))
+        f.file.write(sign_output(page.encode("utf-8"), ".html"))
         f.commit()
     except BaseException:
         f.abort()
