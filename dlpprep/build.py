@@ -31,7 +31,7 @@ from dlpprep.job import JobSpec
 from dlpprep.placement import orientation_matrix, place
 from dlpprep.plate import plate_setup, uses_plate
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
-from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup
+from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup, frame_image
 
 MIN_FEATURE_PX = 3  # vendor guidance: features ≥ 3 × pixel
 
@@ -201,6 +201,8 @@ def _check(job: ResolvedJob) -> list[str]:
 
 _WORKER: Slicer | None = None
 _THUMB_STEP = 1
+_CHECK = False
+_BELOW: tuple[int, Any, np.ndarray] | None = None  # (layer, check state, window solid)
 
 
 @dataclass
@@ -210,6 +212,7 @@ class RenderedLayer:
     solid_px: float
     sha256: str
     top: np.ndarray  # coarse boolean sample of the layer, for the preview
+    stats: Any = None  # dlpprep.inspect.analysis.LayerStats when checking
 
 
 def _thumb_step(printer: PrinterProfile, max_side: int = 400) -> int:
@@ -238,16 +241,19 @@ def _reuse_freed_memory() -> None:
         pass
 
 
-def _init_worker(setup: SliceSetup, step: int) -> None:
-    global _WORKER, _THUMB_STEP
+def _init_worker(setup: SliceSetup, step: int, check: bool = False) -> None:
+    global _WORKER, _THUMB_STEP, _CHECK, _BELOW
     _reuse_freed_memory()
     _WORKER = make_slicer(setup)
     _THUMB_STEP = step
+    _CHECK = check
+    _BELOW = None
 
 
 def _render(k: int) -> RenderedLayer:
     assert _WORKER is not None
-    img = _WORKER.layer(k)
+    wm = _WORKER.window_mask(k)
+    img = frame_image(_WORKER.setup.printer, _WORKER.window, wm)
     png = encode_gray(img)
     solid = (
         float(np.count_nonzero(img))
@@ -255,23 +261,78 @@ def _render(k: int) -> RenderedLayer:
         else (float(img.sum(dtype=np.uint64)) / 255.0)
     )
     top = img[::_THUMB_STEP, ::_THUMB_STEP] > 127
-    return RenderedLayer(k, png, solid, hashlib.sha256(png).hexdigest(), top)
+    stats = _check_layer(k, wm) if _CHECK else None
+    return RenderedLayer(k, png, solid, hashlib.sha256(png).hexdigest(), top, stats)
 
 
-def render_layers(setup: SliceSetup, jobs: int = 1, step: int = 8) -> Iterator[RenderedLayer]:
-    """Layers in order, rendered by ``jobs`` processes (1: in this process)."""
+def _image_view(wm: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
+    """The window mask as it sits in the (mirrored) image, and its top-left (row, col) there."""
+    pr = _WORKER.setup.printer
+    w, h = pr.resolution
+    r0, r1, c0, c1 = _WORKER.window
+    if pr.projector.mirror_x:
+        wm, c0 = wm[:, ::-1], w - c1
+    if pr.projector.mirror_y:
+        wm, r0 = wm[::-1], h - r1
+    return wm, (r0, c0)
+
+
+def _check_layer(k: int, wm: np.ndarray):
+    """Layer k's print-readiness statistics, as ``dlpprep inspect`` computes them from the
+    archive (same function, on the window): islands need layer k−1, kept from the previous
+    call or rendered again at the start of a chunk."""
+    global _BELOW
+    from dlpprep.inspect.analysis import layer_stats
+
+    w, h = _WORKER.setup.printer.resolution
+    below = None
+    if k > 0:
+        if _BELOW is None or _BELOW[0] != k - 1:
+            prev = _WORKER.window_mask(k - 1)
+            view, off = _image_view(prev)
+            _BELOW = (k - 1, layer_stats(view, None, offset=off, find_islands=False)[1], prev)
+        below = _BELOW[1]
+    view, off = _image_view(wm)
+    st, state = layer_stats(view, below, first=k == 0, offset=off, shape=(h, w))
+    if st.islands and isinstance(_WORKER, Slicer):
+        st.classified = _classify(k, wm >= 128, _BELOW[2] >= 128)
+    _BELOW = (k, state, wm)
+    return st
+
+
+def _classify(k: int, cur: np.ndarray, prev: np.ndarray) -> list:
+    """Classes of layer k's islands (dlpprep.islands) from the object's envelope."""
+    from dlpprep.islands import classify_layer
+
+    sl = _WORKER
+    s = sl.setup
+    if s.design is None:
+        return classify_layer(k, cur, prev)
+    z, dz = s.layer_z(k), s.layer_mm
+    env = sl.object_inside(z, sl.xs, sl.ys)
+    env_prev = sl.object_inside(z - dz, sl.xs, sl.ys)
+    band = 2.0 * max(sl.px, sl.py, dz)
+    near = np.abs(np.broadcast_to(s.shape.layer_sdf(s.placement, z, sl.xs, sl.ys), cur.shape))
+    return classify_layer(k, cur, prev, env, env_prev, near <= band)
+
+
+def render_layers(
+    setup: SliceSetup, jobs: int = 1, step: int = 8, check: bool = False
+) -> Iterator[RenderedLayer]:
+    """Layers in order, rendered by ``jobs`` processes (1: in this process); with ``check``,
+    each carries its print-readiness statistics."""
     n = setup.layer_count
     if hasattr(setup, "prepare"):  # a plate's sequential pass (prune, islands) before forking
         setup.prepare()
     if jobs <= 1 or n < 4:
-        _init_worker(setup, step)
+        _init_worker(setup, step, check)
         for k in range(n):
             yield _render(k)
         return
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    with ctx.Pool(jobs, initializer=_init_worker, initargs=(setup, step)) as pool:
+    with ctx.Pool(jobs, initializer=_init_worker, initargs=(setup, step, check)) as pool:
         chunk = max(1, min(8, n // (jobs * 8)))
-        if setup.skin_mm > 0:  # consecutive layers share their neighbours' distance transforms
+        if setup.skin_mm > 0 or check:  # consecutive layers share their neighbours' work
             chunk = max(chunk, min(32, n // (jobs * 4)))
         yield from pool.imap(_render, range(n), chunksize=chunk)
 
@@ -298,14 +359,18 @@ class BuildResult:
     volume_mm3: float
     print_time_s: float
     records: list[LayerRecord]
+    stats: list[Any] | None = None  # per-layer check statistics when built with checks
 
 
 def build(
     job: ResolvedJob,
     jobs: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    check: bool = False,
 ) -> BuildResult:
-    """Render every layer and write the archive atomically; returns what was written."""
+    """Render every layer and write the archive atomically; returns what was written. With
+    ``check`` the workers also compute each layer's print-readiness statistics
+    (:attr:`BuildResult.stats`, for :mod:`dlpprep.inspect.checks`)."""
     t0 = time.perf_counter()
     setup, pr = job.setup, job.printer
     n = setup.layer_count
@@ -323,11 +388,14 @@ def build(
     px, py = pr.pixel_pitch_mm
     voxel = px * py * setup.layer_mm
     records: list[LayerRecord] = []
+    stats: list[Any] = []
     height_map: np.ndarray | None = None
     writer = WRITERS[job.format](job.output, meta)
     try:
-        for r in render_layers(setup, jobs, step):
+        for r in render_layers(setup, jobs, step, check):
             writer.add_layer(r.index, r.png)
+            if check:
+                stats.append(r.stats)
             records.append(
                 LayerRecord(
                     r.index, setup.layer_z(r.index), job.plan.time_s(r.index), r.solid_px, r.sha256
@@ -351,5 +419,12 @@ def build(
         raise
     size = path.stat().st_size if path.is_file() else sum(f.stat().st_size for f in path.iterdir())
     return BuildResult(
-        path, n, size, time.perf_counter() - t0, volume, totals.print_time_s, records
+        path,
+        n,
+        size,
+        time.perf_counter() - t0,
+        volume,
+        totals.print_time_s,
+        records,
+        stats if check else None,
     )

@@ -88,9 +88,10 @@ def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
 @click.option(
     "--check/--no-check",
     "check",
-    default=None,
-    help="read the archive back for print-readiness checks (islands, empty layers, "
-    "cure depth); default: on for jobs under about 150 full-HD layers",
+    default=True,
+    show_default=True,
+    help="print-readiness checks (islands, empty layers, cure depth, feature sizes), "
+    "computed by the workers as each layer is rendered",
 )
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
@@ -115,7 +116,9 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
         err_console.print(f"[yellow]warning:[/] {w}")
     with counted_bar("slicing", "layers", quiet=quiet) as bar:
         task = bar.add_task("slice", total=job.layer_count)
-        result = run_build(job, jobs, lambda done, total: bar.update(task, completed=done))
+        result = run_build(
+            job, jobs, lambda done, total: bar.update(task, completed=done), check or strict
+        )
     rate = result.layers / result.seconds if result.seconds > 0 else float("inf")
     lines = [
         f"wrote {result.path} ({_human_bytes(result.bytes)}, {result.layers} layers, "
@@ -137,25 +140,8 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, quiet) -> None:
         lines += job.setup.summary_lines()
     for line in lines:
         err_console.print(line)
-    if check is None:
-        check = strict or _pixel_layers(job) <= CHECK_BUDGET_PIXEL_LAYERS
-        if not check:
-            err_console.print(
-                f"print-readiness checks skipped for a job this size: run 'dlpprep inspect "
-                f"{result.path}' (or build with --check)"
-            )
     if check or strict:
         _after_build_checks(job, result, strict)
-
-
-# read-back checks cost ~15 ms per full-HD layer (decode + labelling), several times the
-# rendering; above this budget they run only when asked for
-CHECK_BUDGET_PIXEL_LAYERS = 150 * 1920 * 1080
-
-
-def _pixel_layers(job) -> int:
-    rx, ry = job.printer.resolution
-    return rx * ry * job.layer_count
 
 
 def _after_build_checks(job, result, strict: bool) -> None:

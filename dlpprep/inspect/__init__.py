@@ -9,19 +9,28 @@ and, when no profile is named, the printer's irradiance and the resin id.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
 
-from dlpprep.inspect.analysis import Analysis, Island, analyse_layers, collect_issues
+from dlpprep.inspect.analysis import (
+    Analysis,
+    Island,
+    LayerStats,
+    analyse_layers,
+    analysis_from_stats,
+    collect_issues,
+)
 from dlpprep.inspect.curing import check_exposure
-from dlpprep.inspect.features import measure
+from dlpprep.inspect.features import measure_sampled
 from dlpprep.inspect.readers import Archive, open_archive
 from dlpprep.profiles import PrinterProfile, ResinProfile
 
 __all__ = ["Analysis", "Archive", "Island", "inspect_archive", "open_archive"]
 
 DEFAULT_WINDOW_MM = 1.0
+# below this measured porosity (and without a designed pore) a part is solid: its few void
+# pixels are the envelope's facets, not pores, and get no pore size
+POROUS_AT_LEAST = 0.05
 
 
 def inspect_archive(
@@ -34,37 +43,26 @@ def inspect_archive(
     features: bool = True,
     feature_band: bool = False,
     progress: Callable[[str, int, int], None] | None = None,
+    jobs: int | None = None,
+    stats: list[LayerStats] | None = None,
 ) -> Analysis:
     """Everything ``dlpprep inspect`` reports, as an :class:`Analysis`.
 
-    ``feature_band`` measures feature sizes on a mid-height band of the stack (a periodic
-    lattice repeats, and it keeps post-build checks quick) instead of the whole stack.
+    Feature sizes are measured on sampled sections (:func:`~dlpprep.inspect.features.
+    measure_sampled`): three bands of the stack, or one mid-height band with
+    ``feature_band`` (the post-build check). ``stats``: per-layer statistics already computed
+    by the renderer (``dlpprep build``), so only the feature bands are read back.
     """
     archive = path if isinstance(path, Archive) else open_archive(path)
     n = archive.layer_count
     step = (lambda what: lambda done: progress(what, done, n)) if progress else (lambda what: None)
-    res = analyse_layers(archive, threshold, min_support_px, step("layers"))
+    if stats is None:
+        res = analyse_layers(archive, threshold, min_support_px, step("layers"), jobs)
+    else:
+        res = analysis_from_stats(archive, threshold, stats)
     res.designed = _designed(archive)
     if features and res.bbox is not None:
-        sizes = [v for k, v in res.designed.items() if k in ("strut_um", "pore_um")]
-        window = 0.6 * max(sizes) / 1000.0 if sizes else DEFAULT_WINDOW_MM
-        window = max(window, 3 * max(archive.pixel_pitch_um) / 1000.0)
-        lo, hi = 0, n
-        if feature_band:  # a band of the stack, two windows plus one cell tall, mid-height
-            cell = res.designed.get("cell_size_mm", 2 * window)
-            half = math.ceil((2 * window + cell) / archive.layer_height_mm / 2)
-            lo, hi = max(0, n // 2 - half), min(n, n // 2 + half + 1)
-        res.features = measure(
-            archive.iter_layers(lo, hi),
-            res.bbox,
-            res.hulls,
-            archive.pixel_pitch_um,
-            archive.layer_height_mm,
-            threshold,
-            window,
-            step("features"),
-            first_layer=lo,
-        )
+        res.features = _feature_sizes(res, archive, threshold, feature_band)
     if resin is None:
         resin = _resin_from_json(archive)
     if irradiance_mw_dm2 is None:
@@ -83,6 +81,29 @@ def inspect_archive(
         )
     res.issues = collect_issues(res)
     return res
+
+
+def _feature_sizes(res: Analysis, archive: Archive, threshold: int, band: bool):
+    """Realised strut (and, in a porous part, pore) sizes on sampled sections."""
+    sizes = [v for k, v in res.designed.items() if k in ("strut_um", "pore_um")]
+    window = 0.6 * max(sizes) / 1000.0 if sizes else DEFAULT_WINDOW_MM
+    window = max(window, 3 * max(archive.pixel_pitch_um) / 1000.0)
+    nz = [k for k, s in enumerate(res.solid_px) if s > 0]
+    porous = "pore_um" in res.designed or (res.porosity or 0.0) >= POROUS_AT_LEAST
+    return measure_sampled(
+        archive.iter_layers,
+        archive.layer_count,
+        res.bbox,
+        res.hulls,
+        archive.pixel_pitch_um,
+        archive.layer_height_mm,
+        threshold,
+        window,
+        cell_mm=res.designed.get("cell_size_mm"),
+        bands=(0.5,) if band else (0.25, 0.5, 0.75),
+        pores=porous,
+        solid_layers=(nz[0], nz[-1] + 1),
+    )
 
 
 def _designed(archive: Archive) -> dict[str, float]:

@@ -160,55 +160,99 @@ class Analysis:
         }
 
 
+@dataclass
+class LayerStats:
+    """What one layer adds to the analysis, computed where its mask is (a reader's or a
+    renderer's worker process): image pixel coordinates, small to send between processes."""
+
+    shape: tuple[int, int]  # (rows, cols) of the image the mask came from
+    coverage: float  # grey coverage, value/255 summed (exact for binary and grey layers)
+    box: tuple[int, int, int, int] | None  # solid bounding box (row0, row1, col0, col1)
+    hull: np.ndarray  # convex hull vertices (x, y) of the solid pixel squares
+    islands: list[tuple[int, tuple[float, float]]]  # (pixels, centroid (x, y))
+    classified: list[Any] = field(default_factory=list)  # dlpprep.islands.Island, if known
+
+
+Below = tuple[tuple[int, int, int, int], np.ndarray] | None  # (box, solid crop) of layer k−1
+
+
+def layer_stats(
+    img: np.ndarray,
+    below: Below,
+    threshold: int = 128,
+    min_support_px: int = 1,
+    *,
+    first: bool = False,
+    offset: tuple[int, int] = (0, 0),
+    shape: tuple[int, int] | None = None,
+    find_islands: bool = True,
+) -> tuple[LayerStats, Below]:
+    """Layer statistics of ``img`` (a crop of the image at ``offset`` = (row, col), or the
+    whole image) and the state the next layer needs. ``below`` is what this function returned
+    for the layer underneath (None: that layer was empty); layer 0 (``first``) has no islands.
+    """
+    shape = shape or img.shape
+    box, crop = _solid_window(img, threshold)
+    if box is None:
+        cov = float(img.sum(dtype=np.uint64)) / 255.0
+        return LayerStats(shape, cov, None, np.zeros((0, 2)), []), None
+    box = (box[0] + offset[0], box[1] + offset[0], box[2] + offset[1], box[3] + offset[1])
+    solid = crop[0]
+    _, verts = geometry.hull(solid)
+    hull = verts + np.array([box[2], box[0]], dtype=float)
+    found: list[tuple[int, tuple[float, float]]] = []
+    if not first and find_islands:
+        sup = np.zeros_like(solid)
+        if below is not None:
+            (pr0, pr1, pc0, pc1), prev = below
+            r0, r1 = max(pr0, box[0]), min(pr1, box[1])
+            c0, c1 = max(pc0, box[2]), min(pc1, box[3])
+            if r1 > r0 and c1 > c0:
+                sup[r0 - box[0] : r1 - box[0], c0 - box[2] : c1 - box[2]] = prev[
+                    r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0
+                ]
+        for pixels, (cx, cy) in geometry.islands(solid, sup, min_support_px):
+            found.append((pixels, (cx + box[2], cy + box[0])))
+    return LayerStats(shape, crop[1], box, hull, found), (box, solid)
+
+
 def analyse_layers(
     archive: Archive,
     threshold: int = 128,
     min_support_px: int = 1,
     progress: Callable[[int], None] | None = None,
+    jobs: int | None = None,
 ) -> Analysis:
-    """One pass over the layers: areas, envelopes, islands, empty and border layers, montage."""
+    """One pass over the layers (on ``jobs`` processes, default one per core): areas,
+    envelopes, islands, empty and border layers, montage."""
+    from dlpprep.inspect.parallel import archive_layer_stats
+
+    stats = archive_layer_stats(archive, threshold, min_support_px, jobs, progress)
+    return analysis_from_stats(archive, threshold, stats)
+
+
+def analysis_from_stats(archive: Archive, threshold: int, stats: list[LayerStats]) -> Analysis:
+    """Stitch per-layer statistics (in layer order) into the stack's :class:`Analysis`."""
     res = Analysis(archive, threshold)
     n = archive.layer_count
     w, h = archive.resolution_px
     res.montage_layers = np.unique(
         np.linspace(0, n - 1, min(n, MONTAGE_LAYERS)).round().astype(int)
     ).tolist()
-    below: tuple[tuple[int, int, int, int], np.ndarray] | None = None  # (box, solid crop)
     bb = [h, 0, w, 0]
-    for k, img in enumerate(archive.iter_layers()):
-        if img.shape != (h, w):
-            raise_shape(archive, k, img.shape)
-        box, crop = _solid_window(img, threshold)
+    for k, st in enumerate(stats):
+        if st.shape != (h, w):
+            raise_shape(archive, k, st.shape)
+        res.solid_px.append(st.coverage)
+        res.hulls.append(st.hull)
+        box = st.box
         if box is None:
             res.empty_layers.append(k)
-            res.solid_px.append(float(img.sum(dtype=np.uint64)) / 255.0)
-            res.hulls.append(np.zeros((0, 2)))
-            below = None
-            if progress:
-                progress(k + 1)
             continue
-        res.solid_px.append(crop[1])
-        solid = crop[0]
         bb = [min(bb[0], box[0]), max(bb[1], box[1]), min(bb[2], box[2]), max(bb[3], box[3])]
         if box[0] == 0 or box[1] == h or box[2] == 0 or box[3] == w:
             res.border_layers.append(k)
-        _, verts = geometry.hull(solid)
-        res.hulls.append(verts + np.array([box[2], box[0]], dtype=float))
-        if k > 0:
-            sup = np.zeros_like(solid)
-            if below is not None:
-                (pr0, pr1, pc0, pc1), prev = below
-                r0, r1 = max(pr0, box[0]), min(pr1, box[1])
-                c0, c1 = max(pc0, box[2]), min(pc1, box[3])
-                if r1 > r0 and c1 > c0:
-                    sup[r0 - box[0] : r1 - box[0], c0 - box[2] : c1 - box[2]] = prev[
-                        r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0
-                    ]
-            for pixels, (cx, cy) in geometry.islands(solid, sup, min_support_px):
-                res.islands.append(Island(k, pixels, (cx + box[2], cy + box[0])))
-        below = (box, solid)
-        if progress:
-            progress(k + 1)
+        res.islands += [Island(k, px, c) for px, c in st.islands]
     if bb[1] > bb[0]:
         res.bbox = (bb[0], bb[1], bb[2], bb[3])
     sections = geometry.hull3d_sections(res.hulls)

@@ -1,9 +1,12 @@
 """Print-readiness checks ``dlpprep build`` runs on the archive it has just written.
 
-The archive is read back (not the renderer's memory), so what is checked is what the printer
-gets. One streaming pass finds islands, empty layers, border contact and height; the feature
-sizes are measured on a mid-height band of the stack; the exposure plan is checked against the
-job's resin. Each finding is printed as a warning; the returned list makes ``--strict`` fail.
+The render workers compute each layer's statistics from the mask they have just encoded
+(:func:`dlpprep.inspect.analysis.layer_stats`, the function ``dlpprep inspect`` runs on decoded
+layers, so the findings are the same): islands, empty layers, border contact, areas and hulls.
+Here they are stitched; the feature sizes are measured on a mid-height band read back from the
+archive; the exposure plan is checked against the job's resin. Without worker statistics the
+whole archive is read back. Each finding is printed as a warning; the returned list makes
+``--strict`` fail.
 """
 
 from __future__ import annotations
@@ -15,20 +18,6 @@ from rich.console import Console
 from dlpprep.inspect import inspect_archive
 from dlpprep.inspect.readers import SL1_FIRST_SLOW_LAYERS
 
-# the 3-D distance transform of the feature check costs ~0.1 s and ~10 bytes per pixel of a
-# layer's footprint; above this many pixels it is left to `dlpprep inspect`
-FEATURE_BUDGET_PX = 600 * 600
-
-
-def _footprint_px(job: Any) -> float:
-    """Pixels under the part's (or plate's) bounding box."""
-    pl = getattr(job.setup, "placement", None)
-    if pl is None:
-        rx, ry = job.printer.resolution
-        return float(rx * ry)
-    px, py = job.printer.pixel_pitch_mm
-    return float((pl.hi[0] - pl.lo[0]) / px * (pl.hi[1] - pl.lo[1]) / py)
-
 
 def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
     """Check the written archive; print a short summary and the warnings; return the issues."""
@@ -36,8 +25,8 @@ def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
         result.path,
         resin=job.resin,
         irradiance_mw_dm2=job.printer.light.irradiance_mw_dm2,
-        features=_footprint_px(job) <= FEATURE_BUDGET_PX,
         feature_band=True,
+        stats=getattr(result, "stats", None),
     )
     issues = list(res.issues)
     if job.format == "sl1" and job.plan.burn_in_layers != SL1_FIRST_SLOW_LAYERS:
@@ -69,6 +58,12 @@ def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
                 f"{r.cure_depth_um - ex.layer_um:+.0f} µm (needs ≥ "
                 f"{ex.layer_um * ex.overcure_margin:.0f} µm)"
             )
+    classified = [i for st in (getattr(result, "stats", None) or []) for i in st.classified]
+    if classified:  # a single part: the islands' classes from the object's envelope
+        from dlpprep.islands import summary_lines
+
+        for line in summary_lines(classified):
+            console.print(line)
     for issue in issues:
         console.print(f"[yellow]warning:[/] {issue}")
     return issues

@@ -128,3 +128,163 @@ def measure(
         return None if r <= 0 else 2.0 * r * 1000.0
 
     return FeatureSizes(size(rs), size(rv), capped_s, capped_v, limit, p * 1000.0)
+
+
+# ------------------------------------------------------------------ sampled sections
+
+
+def choose_tiles(
+    solid: np.ndarray, void: np.ndarray | None, tile_px: int, count: int
+) -> list[tuple[int, int]]:
+    """Top-left corners (row, col) on the crop of up to ``count`` tiles holding the most solid
+    and up to ``count`` holding the most void (grid of ``tile_px`` squares, deterministic)."""
+    h, w = solid.shape
+    nr, nc = -(-h // tile_px), -(-w // tile_px)
+
+    def score(m: np.ndarray) -> np.ndarray:
+        pad = np.zeros((nr * tile_px, nc * tile_px), dtype=np.int32)
+        pad[:h, :w] = m
+        return pad.reshape(nr, tile_px, nc, tile_px).sum(axis=(1, 3)).ravel()
+
+    picked: list[int] = []
+    for m in (solid, void):
+        if m is None:
+            continue
+        s = score(m)
+        order = np.argsort(-s, kind="stable")
+        picked += [int(i) for i in order[:count] if s[i] > 0 and int(i) not in picked]
+    return [(i // nc * tile_px, i % nc * tile_px) for i in picked]
+
+
+def measure_sampled(
+    read_layers: Callable[[int, int], Iterable[np.ndarray]],
+    layer_count: int,
+    bbox: tuple[int, int, int, int],
+    hulls: list[np.ndarray],
+    pitch_um: tuple[float, float],
+    layer_mm: float,
+    threshold: int = 128,
+    window_mm: float = 1.0,
+    cell_mm: float | None = None,
+    bands: list[float] = (0.5,),
+    tiles: int = 4,
+    pores: bool = True,
+    solid_layers: tuple[int, int] | None = None,
+) -> FeatureSizes:
+    """Largest inscribed spheres on sampled sections: ``bands`` (fractions of the solid's
+    height, each 2 windows + 1 cell tall) × ``tiles`` tiles per phase (one cell square, at
+    least 32 px), each tile padded by the search radius in-plane.
+
+    Within the tiles the result equals :func:`measure`'s exact transform restricted to them
+    (a pixel's nearest other-phase pixel within the radius always lies in its padded tile);
+    the whole-stack maximum can only be larger (docs/inspect.md gives the measured spread).
+    ``read_layers(lo, hi)`` yields layers lo..hi−1; ``pores`` False skips the void phase.
+    """
+    px, py = pitch_um[0] / 1000.0, pitch_um[1] / 1000.0
+    radius = max(1, math.ceil(window_mm / layer_mm - 1e-9))
+    limit = radius * layer_mm
+    margin = math.ceil(limit / min(px, py)) + 1
+    cell = cell_mm if cell_mm else 2 * window_mm
+    tile_px = int(min(256, max(32, math.ceil(cell / min(px, py)))))
+    lo_k, hi_k = solid_layers if solid_layers else (0, layer_count)
+    half = math.ceil((2 * window_mm + cell) / layer_mm / 2)
+    best_s = best_v = 0.0
+    for frac in bands:
+        mid = lo_k + int(round(frac * (hi_k - 1 - lo_k)))
+        lo, hi = max(0, mid - half), min(layer_count, mid + half + 1)
+        rs, rv = _band(
+            read_layers,
+            lo,
+            hi,
+            mid,
+            bbox,
+            hulls,
+            (py, px),
+            layer_mm,
+            threshold,
+            radius,
+            margin,
+            tile_px,
+            tiles,
+            pores,
+        )
+        best_s, best_v = max(best_s, rs), max(best_v, rv)
+    p = (px + py) / 2.0
+    capped_s, capped_v = best_s >= limit - 1e-9, best_v >= limit - 1e-9
+    rs, rv = min(best_s, limit), min(best_v, limit)
+
+    def size(r: float) -> float | None:
+        return None if r <= 0 else 2.0 * r * 1000.0
+
+    return FeatureSizes(
+        size(rs), size(rv) if pores else None, capped_s, capped_v, limit, p * 1000.0
+    )
+
+
+def _phases(img, k, bbox, hulls, threshold, pores):
+    """Solid and void-in-envelope masks of a layer on the bbox crop with a 1-px border."""
+    r0, r1, c0, c1 = bbox
+    shape = (r1 - r0 + 2, c1 - c0 + 2)
+    solid = np.zeros(shape, dtype=bool)
+    solid[1:-1, 1:-1] = img[r0:r1, c0:c1] >= threshold
+    void = None
+    if pores and len(hulls[k]):
+        void = hull_mask(hulls[k], shape, (r0 - 1, c0 - 1)) & ~solid
+    return solid, void
+
+
+def _band(
+    read_layers,
+    lo,
+    hi,
+    mid,
+    bbox,
+    hulls,
+    sampling,
+    layer_mm,
+    threshold,
+    radius,
+    margin,
+    tile_px,
+    tiles,
+    pores,
+):
+    """(solid radius, void radius) in mm over one band of layers, on the tiles of its middle
+    layer."""
+    middle = next(iter(read_layers(mid, mid + 1)))  # it chooses the tiles (one more decode)
+    solid, void = _phases(middle, mid, bbox, hulls, threshold, pores)
+    del middle
+    corners = choose_tiles(solid, void, tile_px, tiles)
+    if not corners:
+        return 0.0, 0.0
+    h, w = solid.shape
+    wins = []
+    for r, c in corners:
+        a, b = max(0, r - margin), min(h, r + tile_px + margin)
+        e, f = max(0, c - margin), min(w, c + tile_px + margin)
+        inner = (slice(r - a, min(h, r + tile_px) - a), slice(c - e, min(w, c + tile_px) - e))
+        wins.append(((slice(a, b), slice(e, f)), inner))
+    ms = [_MaxInscribed(radius, layer_mm) for _ in wins]
+    mv = [_MaxInscribed(radius, layer_mm) for _ in wins]
+
+    def push(img, k):
+        solid, void = _phases(img, k, bbox, hulls, threshold, pores)
+        for (outer, inner), m_s, m_v in zip(wins, ms, mv, strict=True):
+            m_s.push(_d2(solid[outer], inner, sampling))
+            if pores:
+                m_v.push(None if void is None else _d2(void[outer], inner, sampling))
+
+    for k, img in enumerate(read_layers(lo, hi), start=lo):
+        push(img, k)
+    rs = max(m.flush() for m in ms)
+    rv = max(m.flush() for m in mv) if pores else 0.0
+    return rs, rv
+
+
+def _d2(phase: np.ndarray, inner: tuple[slice, slice], sampling) -> np.ndarray | None:
+    """Squared in-plane distance to the other phase on the tile's centre (None: no phase)."""
+    if not phase[inner].any():
+        return None
+    if phase.all():  # no other phase within the padded tile: beyond the search radius
+        return np.full(phase[inner].shape, np.inf)
+    return (ndimage.distance_transform_edt(phase, sampling=sampling) ** 2)[inner]

@@ -85,9 +85,16 @@ def islands(
     floating = np.flatnonzero(support[1:] < min_support_px) + 1
     if floating.size == 0:
         return []
-    size = np.bincount(lab.ravel(), minlength=n + 1)
-    rows, cols = np.nonzero(np.isin(lab, floating))
-    ids = lab[rows, cols]
+    # a floating component's pixels all lie over void of the layer below: only those pixels
+    # (few, on a printable layer) are gathered for the sizes and centroids
+    is_float = np.zeros(n + 1, dtype=bool)
+    is_float[floating] = True
+    idx = np.flatnonzero(solid & ~below) if min_support_px <= 1 else np.flatnonzero(solid)
+    ids = lab.ravel()[idx]
+    keep = is_float[ids]
+    idx, ids = idx[keep], ids[keep]
+    size = np.bincount(ids, minlength=n + 1)
+    rows, cols = np.divmod(idx, solid.shape[1])
     sy = np.bincount(ids, weights=rows + 0.5, minlength=n + 1)
     sx = np.bincount(ids, weights=cols + 0.5, minlength=n + 1)
     return [(int(size[i]), (float(sx[i] / size[i]), float(sy[i] / size[i]))) for i in floating]

@@ -1,0 +1,68 @@
+"""Per-layer statistics of an archive on several processes, in contiguous chunks of layers.
+
+Each worker decodes its chunk plus the layer just below it (islands need layer k−1), so the
+result is the same as one sequential pass: same islands, areas and hulls, layer by layer
+(tests/test_checks.py compares them). Only :class:`~dlpprep.inspect.analysis.LayerStats` come
+back, a few hundred bytes a layer.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Iterator
+
+from dlpprep.inspect.analysis import LayerStats, layer_stats
+from dlpprep.inspect.readers import Archive
+
+CHUNK_LAYERS = 24  # one extra decode per chunk: ~4 % more work for far fewer hand-offs
+_READER: tuple[Archive, int, int] | None = None
+
+
+def _init(archive: Archive, threshold: int, min_support_px: int) -> None:
+    global _READER
+    _READER = (archive, threshold, min_support_px)
+
+
+def _chunk(bounds: tuple[int, int]) -> list[LayerStats]:
+    assert _READER is not None
+    archive, threshold, min_support_px = _READER
+    return list(_stats_of(archive, bounds[0], bounds[1], threshold, min_support_px))
+
+
+def _stats_of(
+    archive: Archive, start: int, stop: int, threshold: int, min_support_px: int
+) -> Iterator[LayerStats]:
+    below = None
+    if start > 0:
+        _, below = layer_stats(archive.read_layer(start - 1), None, threshold, find_islands=False)
+    for k, img in enumerate(archive.iter_layers(start, stop), start=start):
+        st, below = layer_stats(img, below, threshold, min_support_px, first=k == 0)
+        yield st
+
+
+def archive_layer_stats(
+    archive: Archive,
+    threshold: int = 128,
+    min_support_px: int = 1,
+    jobs: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[LayerStats]:
+    """:class:`LayerStats` of every layer, in order, on ``jobs`` processes (default: cores)."""
+    n = archive.layer_count
+    jobs = jobs or os.cpu_count() or 1
+    out: list[LayerStats] = []
+    if jobs <= 1 or n < 2 * CHUNK_LAYERS or "fork" not in mp.get_all_start_methods():
+        for st in _stats_of(archive, 0, n, threshold, min_support_px):
+            out.append(st)
+            if progress:
+                progress(len(out))
+        return out
+    chunks = [(a, min(n, a + CHUNK_LAYERS)) for a in range(0, n, CHUNK_LAYERS)]
+    ctx = mp.get_context("fork")
+    with ctx.Pool(jobs, initializer=_init, initargs=(archive, threshold, min_support_px)) as pool:
+        for part in pool.imap(_chunk, chunks):
+            out += part
+            if progress:
+                progress(len(out))
+    return out

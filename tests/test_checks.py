@@ -1,0 +1,168 @@
+"""Print-readiness checks in the pipeline: the render workers' statistics equal what `inspect`
+finds in the archive; parallel reading equals sequential; sampled feature sizes against the
+exact transform; islands against an independent flood fill; solid parts get no pore warning."""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dlpprep.build import build, resolve
+from dlpprep.inspect import inspect_archive, open_archive
+from dlpprep.inspect import parallel as par
+from dlpprep.inspect.analysis import analysis_from_stats
+from dlpprep.inspect.features import measure, measure_sampled
+from dlpprep.inspect.geometry import islands
+from dlpprep.job import parse_job
+from tests.conftest import EXAMPLES, run_cli, small_printer
+
+
+def _cube45(tmp_path: Path, mirror_x: bool = False, mirror_y: bool = False, size=(6, 6, 4)):
+    side = int(max(size[0], (size[1] + size[2]) / 2**0.5) * 20) + 20  # 50 µm pixels
+    over = small_printer(side + 20, side)
+    over["projector"].update(mirror_x=mirror_x, mirror_y=mirror_y)
+    job = {
+        "name": "c45",
+        "printer": "generic-dlp-1080p",
+        "printer_overrides": over,
+        "object": {"box": {"size_mm": list(size)}},
+        "scaffold": {"type": "gyroid", "pore_um": 1000, "strut_um": 300},
+        "orientation": 45,
+        "layer_um": 50,
+    }
+    spec, base = parse_job(job, tmp_path)
+    return resolve(spec, base, tmp_path / "c45.zip")
+
+
+def _same(a, b) -> None:
+    assert a.shape == b.shape and a.box == b.box
+    assert a.coverage == pytest.approx(b.coverage, abs=1e-9)
+    np.testing.assert_array_equal(a.hull, b.hull)
+    assert a.islands == b.islands
+
+
+@pytest.mark.parametrize("mirror", [(False, False), (True, False), (True, True)])
+def test_worker_statistics_equal_the_archive_read_back(tmp_path, mirror):
+    job = _cube45(tmp_path, *mirror)
+    result = build(job, jobs=2, check=True)
+    read = par.archive_layer_stats(open_archive(result.path), jobs=1)
+    assert len(result.stats) == len(read) == result.layers
+    for a, b in zip(result.stats, read, strict=True):
+        _same(a, b)
+    # and the stitched analysis is the one `inspect` reports
+    via_workers = analysis_from_stats(open_archive(result.path), 128, result.stats)
+    via_inspect = inspect_archive(result.path, features=False)
+    assert [i.to_dict() for i in via_workers.islands] == [i.to_dict() for i in via_inspect.islands]
+    assert via_workers.empty_layers == via_inspect.empty_layers
+    assert via_workers.envelope_px == via_inspect.envelope_px
+    assert len(via_inspect.islands) > 0  # a 45° lattice starts with floating strut ends
+    # the workers classify each island (dlpprep.islands): one class per archive island
+    assert sum(len(s.classified) for s in result.stats) == len(via_inspect.islands)
+
+
+def test_parallel_chunks_equal_one_pass(tmp_path, monkeypatch):
+    job = _cube45(tmp_path)
+    path = build(job, jobs=1).path
+    monkeypatch.setattr(par, "CHUNK_LAYERS", 5)  # many chunk starts, each re-reading k−1
+    one = par.archive_layer_stats(open_archive(path), jobs=1)
+    two = par.archive_layer_stats(open_archive(path), jobs=2)
+    for a, b in zip(one, two, strict=True):
+        _same(a, b)
+
+
+def test_sampled_feature_sizes_match_the_exact_transform(tmp_path):
+    """On sampled sections the sizes are within one pixel of the whole-stack transform."""
+    job = _cube45(tmp_path, size=(8, 8, 8))
+    path = build(job, jobs=2).path
+    res = inspect_archive(path, features=False)
+    arc = open_archive(path)
+    n = arc.layer_count
+    exact = measure(
+        arc.iter_layers(), res.bbox, res.hulls, arc.pixel_pitch_um, 0.05, 128, 0.6, None
+    )
+    nz = [k for k, s in enumerate(res.solid_px) if s > 0]
+    sampled = measure_sampled(
+        arc.iter_layers,
+        n,
+        res.bbox,
+        res.hulls,
+        arc.pixel_pitch_um,
+        0.05,
+        128,
+        0.6,
+        cell_mm=job.design.cell_size_mm,
+        bands=(0.25, 0.5, 0.75),
+        solid_layers=(nz[0], nz[-1] + 1),
+    )
+    pitch = 50.0
+    assert sampled.strut_um <= exact.strut_um + 1e-9  # a sample never exceeds the whole
+    assert exact.strut_um - sampled.strut_um <= pitch
+    assert exact.pore_um - sampled.pore_um <= pitch
+    assert 0.9 * 300 <= sampled.strut_um <= 1.2 * 300
+
+
+def _flood_islands(solid: np.ndarray, below: np.ndarray) -> list[tuple[int, tuple]]:
+    """Reference: breadth-first 8-connected flood fill, components with no pixel over below."""
+    h, w = solid.shape
+    seen = np.zeros_like(solid)
+    out = []
+    for r0 in range(h):
+        for c0 in range(w):
+            if not solid[r0, c0] or seen[r0, c0]:
+                continue
+            q, pix = deque([(r0, c0)]), []
+            seen[r0, c0] = True
+            while q:
+                r, c = q.popleft()
+                pix.append((r, c))
+                for dr in (-1, 0, 1):
+                    for dc in (-1, 0, 1):
+                        rr, cc = r + dr, c + dc
+                        if 0 <= rr < h and 0 <= cc < w and solid[rr, cc] and not seen[rr, cc]:
+                            seen[rr, cc] = True
+                            q.append((rr, cc))
+            if not any(below[r, c] for r, c in pix):
+                rs = np.array([p[0] for p in pix]) + 0.5
+                cs = np.array([p[1] for p in pix]) + 0.5
+                out.append((len(pix), (float(cs.mean()), float(rs.mean()))))
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(4, 14),
+    st.integers(4, 14),
+    st.integers(0, 2**32 - 1),
+    st.floats(0.1, 0.7),
+)
+def test_islands_equal_a_flood_fill(h, w, seed, density):
+    rng = np.random.default_rng(seed)
+    solid = rng.random((h, w)) < density
+    below = rng.random((h, w)) < density
+    got = sorted((n, (round(x, 9), round(y, 9))) for n, (x, y) in islands(solid, below))
+    ref = sorted((n, (round(x, 9), round(y, 9))) for n, (x, y) in _flood_islands(solid, below))
+    assert got == ref
+
+
+def test_solid_cylinder_gets_no_pore_warning(tmp_path):
+    out = tmp_path / "cyl.zip"
+    r = run_cli("build", EXAMPLES / "walker2017-solid-cylinder.yaml", "-o", out, "-q", check=True)
+    assert "pore" not in r.stderr
+    res = inspect_archive(out)
+    assert res.porosity < 0.05 and res.features.pore_um is None
+    assert not any("pore" in i for i in res.issues)
+
+
+def test_build_checks_by_default_and_no_check_skips(tmp_path):
+    out = tmp_path / "c45.zip"
+    r = run_cli("build", EXAMPLES / "walker2017-porous-cube-45.yaml", "-o", out, "-q")
+    assert r.returncode == 0, r.stderr
+    assert "checked 283 layers" in r.stderr and "empty layer(s): 0–3" in r.stderr
+    assert "island(s)" in r.stderr and "boundary-stub" in r.stderr
+    r = run_cli("build", EXAMPLES / "walker2017-porous-cube-45.yaml", "-o", out, "-q", "--no-check")
+    assert r.returncode == 0 and "checked" not in r.stderr and "island" not in r.stderr
