@@ -25,13 +25,13 @@ from dlpprep.design.grading import make_grade, solve_scaffold
 from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
 from dlpprep.errors import JobError
 from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord
-from dlpprep.export.png import encode_gray, encode_rgb
+from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
 from dlpprep.placement import orientation_matrix, place
 from dlpprep.plate import plate_setup, uses_plate
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
-from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup, frame_image
+from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup
 
 MIN_FEATURE_PX = 3  # vendor guidance: features ≥ 3 × pixel
 
@@ -202,7 +202,8 @@ def _check(job: ResolvedJob) -> list[str]:
 _WORKER: Slicer | None = None
 _THUMB_STEP = 1
 _CHECK = False
-_BELOW: tuple[int, Any, np.ndarray] | None = None  # (layer, check state, window solid)
+_BELOW: tuple[int, Any] | None = None  # (layer, its check state) for the next layer's islands
+_FRAME: tuple | None = None  # this worker's layer buffer and window views (_frame_views)
 
 
 @dataclass
@@ -242,31 +243,56 @@ def _reuse_freed_memory() -> None:
 
 
 def _init_worker(setup: SliceSetup, step: int, check: bool = False) -> None:
-    global _WORKER, _THUMB_STEP, _CHECK, _BELOW
+    global _WORKER, _THUMB_STEP, _CHECK, _BELOW, _FRAME
     _reuse_freed_memory()
     _WORKER = make_slicer(setup)
     _THUMB_STEP = step
     _CHECK = check
     _BELOW = None
+    _FRAME = None
+
+
+def _frame_views() -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]:
+    """This worker's layer buffer as PNG rows (H, W + 1; column 0 the filter byte, 0) and two
+    views of the part's window in it: indexed as the window mask (the profile's mirror
+    applied by the view's strides) and as the image shows it, with its top-left (row, col).
+    Allocated once: only the window is ever written, so the rest of the frame stays black."""
+    global _FRAME
+    pr = _WORKER.setup.printer
+    w, h = pr.resolution
+    if _FRAME is None or _FRAME[0].shape != (h, w + 1):
+        rows = np.zeros((h, w + 1), dtype=np.uint8)
+        r0, r1, c0, c1 = _WORKER.window
+        ir0 = h - r1 if pr.projector.mirror_y else r0
+        ic0 = w - c1 if pr.projector.mirror_x else c0
+        image = rows[ir0 : ir0 + r1 - r0, 1 + ic0 : 1 + ic0 + c1 - c0]
+        win = image[:, ::-1] if pr.projector.mirror_x else image
+        win = win[::-1] if pr.projector.mirror_y else win
+        _FRAME = (rows, win, image, (ir0, ic0))
+    return _FRAME
 
 
 def _render(k: int) -> RenderedLayer:
     assert _WORKER is not None
-    wm = _WORKER.window_mask(k)
-    img = frame_image(_WORKER.setup.printer, _WORKER.window, wm)
-    png = encode_gray(img)
+    rows, win, image, off = _frame_views()
+    win[...] = 0
+    if _WORKER.setup.antialias == "none" and hasattr(_WORKER, "binary_into"):
+        _WORKER.binary_into(k, win)
+    else:
+        win[...] = _WORKER.window_mask(k)
+    png = encode_gray_rows(rows)
     solid = (
-        float(np.count_nonzero(img))
+        float(np.count_nonzero(image))
         if _WORKER.setup.antialias == "none"
-        else (float(img.sum(dtype=np.uint64)) / 255.0)
+        else (float(image.sum(dtype=np.uint64)) / 255.0)
     )
-    top = img[::_THUMB_STEP, ::_THUMB_STEP] > 127
-    stats = _check_layer(k, wm) if _CHECK else None
+    top = rows[::_THUMB_STEP, 1::_THUMB_STEP] > 127
+    stats = _check_layer(k, image, off) if _CHECK else None
     return RenderedLayer(k, png, solid, hashlib.sha256(png).hexdigest(), top, stats)
 
 
 def _image_view(wm: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
-    """The window mask as it sits in the (mirrored) image, and its top-left (row, col) there."""
+    """A window mask as it sits in the (mirrored) image, and its top-left (row, col) there."""
     pr = _WORKER.setup.printer
     w, h = pr.resolution
     r0, r1, c0, c1 = _WORKER.window
@@ -277,10 +303,21 @@ def _image_view(wm: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
     return wm, (r0, c0)
 
 
-def _check_layer(k: int, wm: np.ndarray):
+def _window_solid(state) -> np.ndarray:
+    """Layer k−1's solid on the window (window orientation) from its check state."""
+    r0, r1, c0, c1 = _WORKER.window
+    out = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+    if state is not None:
+        view, (ir0, ic0) = _image_view(out)
+        (a, b, c, d), crop = state
+        view[a - ir0 : b - ir0, c - ic0 : d - ic0] = crop
+    return out
+
+
+def _check_layer(k: int, image: np.ndarray, off: tuple[int, int]):
     """Layer k's print-readiness statistics, as ``dlpprep inspect`` computes them from the
-    archive (same function, on the window): islands need layer k−1, kept from the previous
-    call or rendered again at the start of a chunk."""
+    archive (same function, on the window of the image): islands need layer k−1, kept from
+    the previous call or rendered again at the start of a chunk."""
     global _BELOW
     from dlpprep.inspect.analysis import layer_stats
 
@@ -288,15 +325,14 @@ def _check_layer(k: int, wm: np.ndarray):
     below = None
     if k > 0:
         if _BELOW is None or _BELOW[0] != k - 1:
-            prev = _WORKER.window_mask(k - 1)
-            view, off = _image_view(prev)
-            _BELOW = (k - 1, layer_stats(view, None, offset=off, find_islands=False)[1], prev)
+            view, o = _image_view(_WORKER.window_mask(k - 1))
+            _BELOW = (k - 1, layer_stats(view, None, offset=o, find_islands=False)[1])
         below = _BELOW[1]
-    view, off = _image_view(wm)
-    st, state = layer_stats(view, below, first=k == 0, offset=off, shape=(h, w))
+    st, state = layer_stats(image, below, first=k == 0, offset=off, shape=(h, w))
     if st.islands and isinstance(_WORKER, Slicer):
-        st.classified = _classify(k, wm >= 128, _BELOW[2] >= 128)
-    _BELOW = (k, state, wm)
+        cur = _window_solid(state)
+        st.classified = _classify(k, cur, _window_solid(below))
+    _BELOW = (k, state)
     return st
 
 

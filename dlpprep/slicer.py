@@ -22,6 +22,8 @@ from dlpprep.design.tpms import separable_layer
 from dlpprep.placement import Placement
 from dlpprep.profiles import PrinterProfile
 
+TILE_BYTES = 1 << 18  # float32 field tile of the binary path: fits in L2 with its output
+
 
 class Shape(Protocol):
     """What the slicer needs of an object (implicit primitive or mesh)."""
@@ -64,6 +66,30 @@ class ImplicitShape:
     ) -> np.ndarray:
         """``layer_sdf < 0`` without computing distances (the binary-mask path)."""
         return self.obj.inside(*self._coords(placement, z, xs, ys))
+
+    def layer_inside_factors(
+        self, placement: Placement, z: float, xs: np.ndarray, ys: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(rows (H,), columns (W,)) boolean vectors whose outer and is :meth:`layer_inside`,
+        when every test of the object reads rows alone or columns alone (a box or a
+        cylinder's axis along the grid's axes); else None."""
+        conds = getattr(self.obj, "inside_conditions", None)
+        if conds is None:
+            return None
+        h, w = len(ys), len(xs)
+        row, col = np.ones(h, dtype=bool), np.ones(w, dtype=bool)
+        for c in conds(*self._coords(placement, z, xs, ys)):
+            c = np.asarray(c)
+            if c.size == 1:
+                if not c.ravel()[0]:
+                    return np.zeros(h, dtype=bool), col
+            elif c.shape == (h, 1) and h != 1:
+                row &= c[:, 0]
+            elif c.shape == (1, w) and w != 1:
+                col &= c[0]
+            else:
+                return None
+        return row, col
 
     def points_sdf(
         self, placement: Placement, z: float, x: np.ndarray, y: np.ndarray
@@ -381,13 +407,76 @@ class Slicer:
         mode = self.setup.antialias
         skin = self.skin_mask(k)
         if mode == "none":
-            solid = self.solid_binary(z, self.xs, self.ys, skin)
-            return solid.astype(np.uint8) * np.uint8(255)
+            out = np.zeros((len(self.ys), len(self.xs)), dtype=np.uint8)
+            self.binary_into(k, out)
+            return out
         if mode == "gradient":
             cov = self._coverage_gradient(z, skin)
         else:
             cov = self._coverage_supersample(z, skin)
         return np.rint(cov * 255.0).astype(np.uint8)
+
+    def binary_into(self, k: int, out: np.ndarray) -> None:
+        """Write binary layer k (0/255) into ``out``, a zeroed uint8 array shaped as the window.
+
+        A box (or a grid-aligned cylinder axis) is a rectangle of rows × columns on the
+        layer: the lattice is then tested on that rectangle alone, in cache-sized row tiles,
+        straight into ``out`` (no full-window float field, no inside mask, no copy)."""
+        z = self.setup.layer_z(k)
+        skin = self.skin_mask(k)
+        rect = self._inside_rect(z) if skin is None and self.setup.grade is None else None
+        if rect is None:
+            solid = self.solid_binary(z, self.xs, self.ys, skin)
+            np.multiply(solid.view(np.uint8), np.uint8(255), out=out)
+            return
+        if rect is False:
+            return
+        r0, r1, c0, c1 = rect
+        view = out[r0:r1, c0:c1]
+        if self.setup.design is None:
+            view[...] = 255
+            return
+        self._lattice_solid_into(z, self.xs[c0:c1], self.ys[r0:r1], view)
+
+    def _inside_rect(self, z: float):
+        """(r0, r1, c0, c1) when the object's section is a rectangle of the window, False when
+        it is empty, None when it is not separable."""
+        fac = getattr(self.setup.shape, "layer_inside_factors", None)
+        got = fac(self.setup.placement, z, self.xs, self.ys) if fac is not None else None
+        if got is None:
+            return None
+        rows, cols = np.flatnonzero(got[0]), np.flatnonzero(got[1])
+        if rows.size == 0 or cols.size == 0:
+            return False
+        if rows[-1] - rows[0] + 1 != rows.size or cols[-1] - cols[0] + 1 != cols.size:
+            return None
+        return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+    def _lattice_solid_into(self, z: float, xs: np.ndarray, ys: np.ndarray, out: np.ndarray):
+        """``out`` (uint8 view) = 255 where the lattice is solid, by row tiles of ~256 KB."""
+        s, d = self.setup, self.setup.design
+        if s.frame == "machine":
+            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+            c = np.array([0.0, 0.0, z])
+        else:
+            a, b, c = s.placement.layer_affine(z)
+        c = c + np.asarray(s.origin_mm, dtype=float)
+        sep = separable_layer(d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys)
+        level = np.float32(d.level_constant)
+        sheet = d.field_form == "sheet"
+        step = max(1, TILE_BYTES // (4 * max(1, len(xs))))
+        buf = np.empty((min(step, len(ys)), len(xs)), dtype=np.float32)
+        for r in range(0, len(ys), step):
+            u = sep.u[r : r + step]
+            g = buf[: len(u)]
+            np.matmul(u, sep.v, out=g)
+            if sheet:
+                np.abs(g, out=g)
+            # g − C < 0 ⇔ g < C exactly in IEEE arithmetic (the sign of a rounded difference
+            # is that of the exact one), so one comparison replaces subtract-and-compare
+            dst = out[r : r + len(u)]
+            np.less(g, level, out=dst.view(np.bool_))
+            dst *= np.uint8(255)
 
     def layer(self, k: int) -> np.ndarray:
         """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""

@@ -37,8 +37,13 @@ class Box:
 
     def inside(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         """sdf < 0 without the distance: three comparisons, broadcast only at the end."""
+        return _all_of(*self.inside_conditions(x, y, z))
+
+    def inside_conditions(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> list:
+        """The tests whose logical and is :meth:`inside`, each shaped like what it reads (a
+        layer's (1, W) or (H, 1) tests stay vectors: the slicer uses them separably)."""
         hx, hy, hz = (s / 2.0 for s in self.size_mm)
-        return _all_of((np.abs(x) < hx), (np.abs(y) < hy), (np.abs(z) < hz))
+        return [np.abs(x) < hx, np.abs(y) < hy, np.abs(z) < hz]
 
     def half_extent(self, rotation: np.ndarray) -> np.ndarray:
         return np.abs(rotation) @ (np.asarray(self.size_mm, dtype=float) / 2.0)
@@ -81,8 +86,12 @@ class Cylinder:
         return outside + np.minimum(np.maximum(dr, dz), 0.0)
 
     def inside(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return _all_of(*self.inside_conditions(x, y, z))
+
+    def inside_conditions(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> list:
+        """Disc test and axis test (separable where the axis lies along rows or columns)."""
         r2 = (self.diameter_mm / 2.0) ** 2
-        return _all_of(x * x + y * y < r2, np.abs(z) < self.height_mm / 2.0)
+        return [x * x + y * y < r2, np.abs(z) < self.height_mm / 2.0]
 
     def half_extent(self, rotation: np.ndarray) -> np.ndarray:
         axis = rotation[:, 2]

@@ -54,3 +54,17 @@ def encode_rgb(image: np.ndarray, level: int = 6) -> bytes:
     data = zlib.compress(raw.tobytes(), level)
     ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
     return PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", data) + _chunk(b"IEND", b"")
+
+
+def encode_gray_rows(rows: np.ndarray, level: int = 1) -> bytes:
+    """The PNG of an image already laid out as PNG rows: an (H, W + 1) C-contiguous uint8
+    array whose first column is each row's filter type (0) and the rest the pixels. Deflated
+    in place, without the copies :func:`encode_gray` makes (renderers keep such a buffer)."""
+    if rows.ndim != 2 or rows.dtype != np.uint8 or not rows.flags.c_contiguous:
+        raise ValueError("encode_gray_rows needs a C-contiguous 2-D uint8 array")
+    if rows[:, 0].any():
+        raise ValueError("encode_gray_rows: the first column holds the filter type, 0")
+    h, w1 = rows.shape
+    data = _deflate_lib.compress(memoryview(rows).cast("B"), level)
+    ihdr = struct.pack(">IIBBBBB", w1 - 1, h, 8, 0, 0, 0, 0)
+    return PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", data) + _chunk(b"IEND", b"")

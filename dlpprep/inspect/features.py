@@ -167,7 +167,7 @@ def measure_sampled(
     window_mm: float = 1.0,
     cell_mm: float | None = None,
     bands: list[float] = (0.5,),
-    tiles: int = 4,
+    tiles: int = 2,
     pores: bool = True,
     solid_layers: tuple[int, int] | None = None,
 ) -> FeatureSizes:
@@ -189,25 +189,9 @@ def measure_sampled(
     lo_k, hi_k = solid_layers if solid_layers else (0, layer_count)
     half = math.ceil((2 * window_mm + cell) / layer_mm / 2)
     best_s = best_v = 0.0
-    for frac in bands:
-        mid = lo_k + int(round(frac * (hi_k - 1 - lo_k)))
-        lo, hi = max(0, mid - half), min(layer_count, mid + half + 1)
-        rs, rv = _band(
-            read_layers,
-            lo,
-            hi,
-            mid,
-            bbox,
-            hulls,
-            (py, px),
-            layer_mm,
-            threshold,
-            radius,
-            margin,
-            tile_px,
-            tiles,
-            pores,
-        )
+    geo = _Geometry(bbox, hulls, (py, px), threshold, pores)
+    for lo, mid, hi in band_ranges(bands, half, lo_k, hi_k, layer_count):
+        rs, rv = _band(read_layers, lo, mid, hi, geo, layer_mm, radius, margin, tile_px, tiles)
         best_s, best_v = max(best_s, rs), max(best_v, rv)
     p = (px + py) / 2.0
     capped_s, capped_v = best_s >= limit - 1e-9, best_v >= limit - 1e-9
@@ -221,43 +205,55 @@ def measure_sampled(
     )
 
 
-def _phases(img, k, bbox, hulls, threshold, pores):
-    """Solid and void-in-envelope masks of a layer on the bbox crop with a 1-px border."""
-    r0, r1, c0, c1 = bbox
-    shape = (r1 - r0 + 2, c1 - c0 + 2)
-    solid = np.zeros(shape, dtype=bool)
-    solid[1:-1, 1:-1] = img[r0:r1, c0:c1] >= threshold
-    void = None
-    if pores and len(hulls[k]):
-        void = hull_mask(hulls[k], shape, (r0 - 1, c0 - 1)) & ~solid
-    return solid, void
+def band_ranges(bands, half: int, lo_k: int, hi_k: int, n: int) -> list[tuple[int, int, int]]:
+    """(first, middle, end) layers of each band; bands that would overlap become one band over
+    the solid's whole height (a short stack is measured whole)."""
+    out = []
+    for frac in bands:
+        mid = lo_k + int(round(frac * (hi_k - 1 - lo_k)))
+        out.append((max(0, mid - half), mid, min(n, mid + half + 1)))
+    if any(b[0] < a[2] for a, b in zip(out, out[1:], strict=False)):
+        lo, hi = max(0, lo_k - half), min(n, hi_k + half)
+        return [(lo, (lo_k + hi_k - 1) // 2, hi)]
+    return out
 
 
-def _band(
-    read_layers,
-    lo,
-    hi,
-    mid,
-    bbox,
-    hulls,
-    sampling,
-    layer_mm,
-    threshold,
-    radius,
-    margin,
-    tile_px,
-    tiles,
-    pores,
-):
-    """(solid radius, void radius) in mm over one band of layers, on the tiles of its middle
-    layer."""
+@dataclass
+class _Geometry:
+    bbox: tuple[int, int, int, int]
+    hulls: list[np.ndarray]
+    sampling: tuple[float, float]  # (row, column) pitch, mm
+    threshold: int
+    pores: bool
+
+    def phases(self, img: np.ndarray, k: int, rows: slice, cols: slice):
+        """Solid and void-in-envelope masks of layer k on ``rows`` × ``cols`` of the bbox crop
+        with a 1-px border of the other phase (coordinates of that crop)."""
+        r0, r1, c0, c1 = self.bbox
+        shape = (rows.stop - rows.start, cols.stop - cols.start)
+        ia, ib = max(r0, r0 - 1 + rows.start), min(r1, r0 - 1 + rows.stop)
+        ja, jb = max(c0, c0 - 1 + cols.start), min(c1, c0 - 1 + cols.stop)
+        solid = np.zeros(shape, dtype=bool)
+        if ib > ia and jb > ja:
+            oa, oc = ia - (r0 - 1 + rows.start), ja - (c0 - 1 + cols.start)
+            solid[oa : oa + ib - ia, oc : oc + jb - ja] = img[ia:ib, ja:jb] >= self.threshold
+        void = None
+        if self.pores and len(self.hulls[k]):
+            origin = (r0 - 1 + rows.start, c0 - 1 + cols.start)
+            void = hull_mask(self.hulls[k], shape, origin) & ~solid
+        return solid, void
+
+
+def _band(read_layers, lo, mid, hi, geo: _Geometry, layer_mm, radius, margin, tile_px, tiles):
+    """(solid radius, void radius) in mm over layers lo..hi−1, on the tiles that the middle
+    layer's solid and void fill most."""
+    r0, r1, c0, c1 = geo.bbox
+    h, w = r1 - r0 + 2, c1 - c0 + 2
     middle = next(iter(read_layers(mid, mid + 1)))  # it chooses the tiles (one more decode)
-    solid, void = _phases(middle, mid, bbox, hulls, threshold, pores)
+    solid, void = geo.phases(middle, mid, slice(0, h), slice(0, w))
     del middle
     corners = choose_tiles(solid, void, tile_px, tiles)
-    if not corners:
-        return 0.0, 0.0
-    h, w = solid.shape
+    del solid, void
     wins = []
     for r, c in corners:
         a, b = max(0, r - margin), min(h, r + tile_px + margin)
@@ -266,18 +262,14 @@ def _band(
         wins.append(((slice(a, b), slice(e, f)), inner))
     ms = [_MaxInscribed(radius, layer_mm) for _ in wins]
     mv = [_MaxInscribed(radius, layer_mm) for _ in wins]
-
-    def push(img, k):
-        solid, void = _phases(img, k, bbox, hulls, threshold, pores)
-        for (outer, inner), m_s, m_v in zip(wins, ms, mv, strict=True):
-            m_s.push(_d2(solid[outer], inner, sampling))
-            if pores:
-                m_v.push(None if void is None else _d2(void[outer], inner, sampling))
-
-    for k, img in enumerate(read_layers(lo, hi), start=lo):
-        push(img, k)
-    rs = max(m.flush() for m in ms)
-    rv = max(m.flush() for m in mv) if pores else 0.0
+    for k, img in enumerate(read_layers(lo, hi) if wins else (), start=lo):
+        for ((rows, cols), inner), m_s, m_v in zip(wins, ms, mv, strict=True):
+            sol, vo = geo.phases(img, k, rows, cols)
+            m_s.push(_d2(sol, inner, geo.sampling))
+            if geo.pores:
+                m_v.push(None if vo is None else _d2(vo, inner, geo.sampling))
+    rs = max((m.flush() for m in ms), default=0.0)
+    rv = max((m.flush() for m in mv), default=0.0) if geo.pores else 0.0
     return rs, rv
 
 
