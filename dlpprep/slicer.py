@@ -211,10 +211,14 @@ class Slicer:
             raw_at = raw.ravel().__getitem__
             np.abs(g, out=g)
         g -= np.float32(d.level_constant) if s.grade is None else self._graded_level(z, xs, ys)
-        u, v, du, dv = sep.u, sep.v, sep.du, sep.dv
-        gx_max = float((np.abs(u).max(axis=0) * np.abs(dv).max(axis=1)).sum())
-        gy_max = float((np.abs(du).max(axis=0) * np.abs(v).max(axis=1)).sum())
-        half_bound = 0.5 * (gx_max * self.px + gy_max * self.py)
+        # |∂g/∂x| ≤ Σ_r |u_ir|·max|dv_r| for row i and ≤ Σ_r max|u_r|·|dv_rj| for column j
+        # (likewise ∂g/∂y): half g's change across a pixel is under both bounds; inflated by
+        # 1e-3 so that float32 rounding of the derivatives cannot step over them
+        au, adu, av, adv = np.abs(sep.u), np.abs(sep.du), np.abs(sep.v), np.abs(sep.dv)
+        hx, hy = 0.5 * self.px * 1.001, 0.5 * self.py * 1.001
+        row = hx * (au @ adv.max(axis=1)) + hy * (adu @ av.max(axis=1))
+        col = hx * (au.max(axis=0) @ adv) + hy * (adu.max(axis=0) @ av)
+        half_bound = (row.astype(np.float32)[:, None], col.astype(np.float32)[None, :])
 
         # the derivative fields as two more small matrix products (cheaper than gathering
         # the factors per pixel), read only where needed
@@ -287,97 +291,99 @@ class Slicer:
         return out
 
     def _coverage_gradient(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
-        """Coverage in [0, 1] per pixel from the fields and their gradients (one sample each)."""
+        """Coverage in [0, 1] per pixel from the fields and their gradients (one sample each):
+        meshes and objects without a lattice (:meth:`_gradient_u8` does an implicit object's
+        lattice)."""
         xs, ys, px, py = self.xs, self.ys, self.px, self.py
         shape, pl, hw = self.setup.shape, self.setup.placement, (len(self.ys), len(self.xs))
         implicit = isinstance(shape, ImplicitShape)
-        if self.setup.design is None or not implicit:
-            cross_o = np.zeros(hw, dtype=bool)
-            if implicit:  # |∇sdf| ≤ ~1: only pixels within a pixel of the edge need work
-                sdf = np.asarray(
-                    np.broadcast_to(
-                        shape.layer_sdf(pl, z, xs.astype(np.float32), ys.astype(np.float32)), hw
-                    ),
-                    dtype=np.float32,
-                )
-                cov, gx_o, gy_o = _sparse_coverage(sdf, px, py, cross_o)
-            else:  # a sampled field (mesh): differences everywhere
-                sdf = np.asarray(
-                    np.broadcast_to(shape.layer_sdf(pl, z, xs, ys), hw), dtype=np.float32
-                )
-                gx_o, gy_o = _central_differences(sdf, px, py)
-                cov = edge_coverage(sdf, gx_o, gy_o, px, py, crossed=cross_o)
-            if self.setup.design is None:
-                return cov
-            g, gx, gy = self.lattice_value(z, xs, ys, derivatives=True)
-            cross_g = np.empty(hw, dtype=bool)
-            cov_g = edge_coverage(g, gx, gy, px, py, crossed=cross_g)
-            if skin is not None:  # skin pixels are solid wherever the object covers them
-                cov_g[skin] = 1.0
-                cross_g &= ~skin
-            out = cov * cov_g
-            both = np.flatnonzero(cross_o & cross_g)
-            sdf_b, ox_b, oy_b = sdf.ravel()[both], gx_o.ravel()[both], gy_o.ravel()[both]
-            gx_b, gy_b = gx.ravel()[both], gy.ravel()[both]
-        else:
-            # lattice first; the object only matters where the lattice has some solid (a
-            # porous layer is mostly void), so it is evaluated at those pixels alone, with its
-            # gradient from exact differences a quarter pixel apart
-            g, half_bound, grad_at = self.lattice_value(z, xs, ys, derivatives="sparse")
-            out = np.less(g, 0).view(np.uint8).astype(np.float32)
-            # only pixels with |g| under the bound on half its change across a pixel can be
-            # crossed by the surface: derivatives and area there alone
-            cand = np.flatnonzero(np.abs(g) < np.float32(half_bound))
-            gxc, gyc = grad_at(cand)
-            gc = g.ravel()[cand]
-            hit = np.abs(gc) < (
-                np.abs(gxc) * np.float32(0.5 * px) + np.abs(gyc) * np.float32(0.5 * py)
+        cross_o = np.zeros(hw, dtype=bool)
+        if implicit:  # |∇sdf| ≤ ~1: only pixels within a pixel of the edge need work
+            sdf = np.asarray(
+                np.broadcast_to(
+                    shape.layer_sdf(pl, z, xs.astype(np.float32), ys.astype(np.float32)), hw
+                ),
+                dtype=np.float32,
             )
-            cand, gc, gxc, gyc = cand[hit], gc[hit], gxc[hit], gyc[hit]
-            out.ravel()[cand] = _pixel_area(gc, gxc, gyc, px, py)
-            cross_g = np.zeros(hw, dtype=bool)
-            cross_g.ravel()[cand] = True
-            if skin is not None:
-                out[skin] = 1.0
-                cross_g &= ~skin
-            # away from the wall the object is its inside test; the wall can cross only
-            # pixels whose 8 neighbours do not all agree with them
-            inside = np.ascontiguousarray(self.object_inside(z, xs, ys))
-            idx = np.flatnonzero(_sign_band(inside) & (out > 0))
-            lattice_cov = out.ravel()[idx]
-            out *= inside
-            i, j = np.divmod(idx, hw[1])
-            x, y = xs[j].astype(np.float32), ys[i].astype(np.float32)
-            sdf_p = shape.points_sdf(pl, z, x, y).astype(np.float32)
-            cov_o = (sdf_p < 0).astype(np.float32)
-            near = np.flatnonzero(np.abs(sdf_p) < np.float32(px + py))
-            xn, yn = xs[j[near]], ys[i[near]]
-            dx, dy = 0.25 * px, 0.25 * py
-            ox = np.zeros_like(sdf_p)
-            oy = np.zeros_like(sdf_p)
-            ox[near] = (
-                shape.points_sdf(pl, z, xn + dx, yn) - shape.points_sdf(pl, z, xn - dx, yn)
-            ) / (2 * dx)
-            oy[near] = (
-                shape.points_sdf(pl, z, xn, yn + dy) - shape.points_sdf(pl, z, xn, yn - dy)
-            ) / (2 * dy)
-            half = np.abs(ox) * np.float32(0.5 * px) + np.abs(oy) * np.float32(0.5 * py)
-            crossed = np.abs(sdf_p) < half
-            cov_o[crossed] = _pixel_area(sdf_p[crossed], ox[crossed], oy[crossed], px, py)
-            out.ravel()[idx] = lattice_cov * cov_o
-            sel = crossed & cross_g.ravel()[idx]
-            both = idx[sel]
-            sdf_b, ox_b, oy_b = sdf_p[sel], ox[sel], oy[sel]
-            gx_b, gy_b = grad_at(both)
+            cov, gx_o, gy_o = _sparse_coverage(sdf, px, py, cross_o)
+        else:  # a sampled field (mesh): differences everywhere
+            sdf = np.asarray(np.broadcast_to(shape.layer_sdf(pl, z, xs, ys), hw), dtype=np.float32)
+            gx_o, gy_o = _central_differences(sdf, px, py)
+            cov = edge_coverage(sdf, gx_o, gy_o, px, py, crossed=cross_o)
+        if self.setup.design is None:
+            return cov
+        g, gx, gy = self.lattice_value(z, xs, ys, derivatives=True)
+        cross_g = np.empty(hw, dtype=bool)
+        cov_g = edge_coverage(g, gx, gy, px, py, crossed=cross_g)
+        if skin is not None:  # skin pixels are solid wherever the object covers them
+            cov_g[skin] = 1.0
+            cross_g &= ~skin
+        out = cov * cov_g
+        both = np.flatnonzero(cross_o & cross_g)
         if both.size:  # a strut meets the wall inside the pixel: intersect the two tangent
             # half-planes on an 8×8 sub-grid of the pixel (cheap: only these pixels, linear)
-            off = ((np.arange(8) + 0.5) / 8 - 0.5).astype(np.float32)
-            sx = np.tile(off, 8)[None, :] * np.float32(px)
-            sy = np.repeat(off, 8)[None, :] * np.float32(py)
-            gb = g.ravel()[both]
-            ia = (sdf_b[:, None] + ox_b[:, None] * sx + oy_b[:, None] * sy) < 0
-            ib = (gb[:, None] + gx_b[:, None] * sx + gy_b[:, None] * sy) < 0
-            out.ravel()[both] = (ia & ib).mean(axis=1)
+            o = (sdf.ravel()[both], gx_o.ravel()[both], gy_o.ravel()[both])
+            lat = (g.ravel()[both], gx.ravel()[both], gy.ravel()[both])
+            out.ravel()[both] = _two_planes(*o, *lat, px, py)
+        return out
+
+    def _gradient_u8(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
+        """The implicit-object branch of :meth:`_coverage_gradient`, straight to 8 bits.
+
+        Every pixel no edge crosses is 0 or 255, so only crossed pixels carry a float
+        coverage (same formulas, same float32 values, so the same bytes); a separable object
+        (box) has its wall on its rectangle's border rows and columns alone.
+        """
+        xs, ys, px, py = self.xs, self.ys, self.px, self.py
+        shape, pl, hw = self.setup.shape, self.setup.placement, (len(self.ys), len(self.xs))
+        g, (row_b, col_b), grad_at = self.lattice_value(z, xs, ys, derivatives="sparse")
+        out = np.less(g, 0).view(np.uint8)
+        ag = np.abs(g)
+        cand = np.flatnonzero(np.less(ag, row_b) & np.less(ag, col_b))
+        del ag
+        gxc, gyc = grad_at(cand)
+        gc = g.ravel()[cand]
+        hit = np.abs(gc) < (np.abs(gxc) * np.float32(0.5 * px) + np.abs(gyc) * np.float32(0.5 * py))
+        cand, area = cand[hit], _pixel_area(gc[hit], gxc[hit], gyc[hit], px, py)
+        out *= np.uint8(255)
+        out.ravel()[cand] = _to_u8(area)
+        if skin is not None:
+            out[skin] = 255
+        rect = self._inside_rect(z)
+        if rect is None:
+            inside = np.ascontiguousarray(self.object_inside(z, xs, ys))
+            band = np.flatnonzero(_sign_band(inside))
+            out *= inside
+        elif rect is False:
+            band = np.zeros(0, dtype=np.int64)
+            out[...] = 0
+        else:
+            band = _rect_band(rect, *hw)
+            _zero_outside(out, rect)
+        # the lattice's own coverage at the band pixels (before the object cut it)
+        pos = np.minimum(np.searchsorted(cand, band), max(0, cand.size - 1))
+        in_cand = (cand[pos] == band) if cand.size else np.zeros(band.size, dtype=bool)
+        lat = (g.ravel()[band] < 0).astype(np.float32)
+        lat[in_cand] = area[pos[in_cand]]
+        if skin is not None:
+            sk = skin.ravel()[band]
+            lat[sk], in_cand = 1.0, in_cand & ~sk
+        keep = lat > 0
+        idx, lattice_cov, in_cand = band[keep], lat[keep], in_cand[keep]
+        i, j = np.divmod(idx, hw[1])
+        sdf_p, ox, oy = _object_edge(shape, pl, z, xs[j], ys[i], px, py)
+        half = np.abs(ox) * np.float32(0.5 * px) + np.abs(oy) * np.float32(0.5 * py)
+        crossed = np.abs(sdf_p) < half
+        cov_o = (sdf_p < 0).astype(np.float32)
+        cov_o[crossed] = _pixel_area(sdf_p[crossed], ox[crossed], oy[crossed], px, py)
+        out.ravel()[idx] = _to_u8(lattice_cov * cov_o)
+        sel = crossed & in_cand
+        both = idx[sel]
+        if both.size:  # as in _coverage_gradient: the two tangent half-planes on a sub-grid
+            gx_b, gy_b = grad_at(both)
+            out.ravel()[both] = _to_u8(
+                _two_planes(sdf_p[sel], ox[sel], oy[sel], g.ravel()[both], gx_b, gy_b, px, py)
+            )
         return out
 
     def _coverage_supersample(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
@@ -411,6 +417,8 @@ class Slicer:
             self.binary_into(k, out)
             return out
         if mode == "gradient":
+            if self.setup.design is not None and isinstance(self.setup.shape, ImplicitShape):
+                return self._gradient_u8(z, skin)
             cov = self._coverage_gradient(z, skin)
         else:
             cov = self._coverage_supersample(z, skin)
@@ -481,6 +489,75 @@ class Slicer:
     def layer(self, k: int) -> np.ndarray:
         """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""
         return frame_image(self.setup.printer, self.window, self.window_mask(k))
+
+
+def _to_u8(cov: np.ndarray) -> np.ndarray:
+    """Coverage (float32) to the 8-bit grey level, as :meth:`Slicer.window_mask` rounds it."""
+    return np.rint(np.asarray(cov, dtype=np.float32) * 255.0).astype(np.uint8)
+
+
+def _object_edge(shape, pl, z, x, y, px, py):
+    """Object distance at pixel centres (x, y) and, within a pixel of the wall, its gradient
+    from exact differences a quarter pixel apart (zero elsewhere); float32."""
+    x32, y32 = x.astype(np.float32), y.astype(np.float32)
+    sdf_p = shape.points_sdf(pl, z, x32, y32).astype(np.float32)
+    near = np.flatnonzero(np.abs(sdf_p) < np.float32(px + py))
+    xn, yn = x[near], y[near]
+    dx, dy = 0.25 * px, 0.25 * py
+    ox = np.zeros_like(sdf_p)
+    oy = np.zeros_like(sdf_p)
+    ox[near] = (shape.points_sdf(pl, z, xn + dx, yn) - shape.points_sdf(pl, z, xn - dx, yn)) / (
+        2 * dx
+    )
+    oy[near] = (shape.points_sdf(pl, z, xn, yn + dy) - shape.points_sdf(pl, z, xn, yn - dy)) / (
+        2 * dy
+    )
+    return sdf_p, ox, oy
+
+
+def _two_planes(sdf_b, ox_b, oy_b, gb, gx_b, gy_b, px: float, py: float) -> np.ndarray:
+    """Coverage of the intersection of two tangent half-planes on an 8×8 pixel sub-grid."""
+    off = ((np.arange(8) + 0.5) / 8 - 0.5).astype(np.float32)
+    sx = np.tile(off, 8)[None, :] * np.float32(px)
+    sy = np.repeat(off, 8)[None, :] * np.float32(py)
+    ia = (sdf_b[:, None] + ox_b[:, None] * sx + oy_b[:, None] * sy) < 0
+    ib = (gb[:, None] + gx_b[:, None] * sx + gy_b[:, None] * sy) < 0
+    return (ia & ib).mean(axis=1).astype(np.float32)
+
+
+def _zero_outside(out: np.ndarray, rect: tuple[int, int, int, int]) -> None:
+    """Zero ``out`` outside rows r0..r1 × columns c0..c1."""
+    r0, r1, c0, c1 = rect
+    out[:r0] = 0
+    out[r1:] = 0
+    out[:, :c0] = 0
+    out[:, c1:] = 0
+
+
+def _rect_band(rect: tuple[int, int, int, int], h: int, w: int) -> np.ndarray:
+    """Sorted flat indices of :func:`_sign_band` of a rectangle's inside mask on an h × w grid,
+    computed on strips along its border alone (elsewhere all 8 neighbours agree)."""
+    r0, r1, c0, c1 = rect
+    strips = [
+        (r0 - 1, r0 + 1, c0 - 1, c1 + 1),
+        (r1 - 1, r1 + 1, c0 - 1, c1 + 1),
+        (r0 - 1, r1 + 1, c0 - 1, c0 + 1),
+        (r0 - 1, r1 + 1, c1 - 1, c1 + 1),
+    ]
+    found = []
+    for ra, rb, ca, cb in strips:
+        ra, rb, ca, cb = max(0, ra), min(h, rb), max(0, ca), min(w, cb)
+        if ra >= rb or ca >= cb:
+            continue
+        ea, eb, fa, fb = max(0, ra - 1), min(h, rb + 1), max(0, ca - 1), min(w, cb + 1)
+        rows, cols = np.arange(ea, eb), np.arange(fa, fb)
+        ins = ((rows >= r0) & (rows < r1))[:, None] & ((cols >= c0) & (cols < c1))[None, :]
+        i, j = np.nonzero(_sign_band(ins)[ra - ea : rb - ea, ca - fa : cb - fa])
+        found.append((i + ra) * w + (j + ca))
+    if not found:
+        return np.zeros(0, dtype=np.int64)
+    idx = np.sort(np.concatenate(found))
+    return idx[np.concatenate(([True], idx[1:] != idx[:-1]))]
 
 
 def _sign_band(inside: np.ndarray) -> np.ndarray:
