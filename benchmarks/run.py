@@ -10,10 +10,12 @@ included). Run it on an otherwise idle machine: the numbers are wall-clock.
 from __future__ import annotations
 
 import argparse
+import atexit
 import io
 import json
 import multiprocessing as mp
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -83,12 +85,12 @@ def _pillow(i: int) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(_MASKS[i]).save(buf, format="PNG", compress_level=1)
+    Image.fromarray(_MASKS[i % len(_MASKS)]).save(buf, format="PNG", compress_level=1)
     return buf.getvalue()
 
 
 def _fast(i: int) -> bytes:
-    return encode_gray(_MASKS[i])
+    return encode_gray(_MASKS[i % len(_MASKS)])
 
 
 def encode_floor(encoder, n: int, procs: int = 2) -> tuple[float, int]:
@@ -196,6 +198,167 @@ def mesh_route(n_layers: int = 100) -> dict:
     }
 
 
+# ----------------------------------------------------------------------------- 12K, grey, checks
+
+K12_JOB = {
+    "name": "bench-12k",
+    "printer": "generic-dlp-1080p",
+    "printer_overrides": {
+        "projector": {"resolution_px": [11520, 5120], "pixel_pitch_um": [19, 19]},
+        "build": {"area_mm": [218.88, 97.28]},
+    },
+    "object": {"box": {"size_mm": [200, 90, 2]}},  # 10526 × 4737 px of 11520 × 5120
+    "scaffold": {"pore_um": 1400, "strut_um": 400},
+    "layer_um": 50,
+}
+
+
+def slope(tmp: Path, job: dict, name: str, heights_mm: tuple[float, float], *args) -> dict:
+    """layers/s between two heights of one job (start-up cancels), and the taller's peak RSS."""
+    runs = []
+    for h in heights_mm:
+        size = list(job["object"]["box"]["size_mm"][:2]) + [h]
+        p = write_job(tmp, dict(job, object={"box": {"size_mm": size}}), f"{name}{h:g}")
+        runs.append(run_build(p, tmp / f"{name}{h:g}.zip", "--jobs", "2", *args))
+        (tmp / f"{name}{h:g}.zip").unlink()
+    lo, hi = runs
+    return {
+        "layers": [lo["layers"], hi["layers"]],
+        "s": [lo["s"], hi["s"]],
+        "layers_per_s": (hi["layers"] - lo["layers"]) / (hi["s"] - lo["s"]),
+        "maxrss_mb": hi["maxrss_mb"],
+    }
+
+
+def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, str, str]]:
+    """12K frames against their encode floor; gradient AA against binary on the same job."""
+    rows = []
+    hk = (1.0, 2.0) if quick else (2.0, 6.0)
+    k12 = slope(tmp, K12_JOB, "k12_", hk, "--no-check")
+    spec, _ = parse_job(K12_JOB, tmp)
+    s = Slicer(resolve(spec, tmp).setup)
+    _MASKS.extend(s.layer(k) for k in (3, 11, 19))  # 3 masks of 59 MB, encoded in turn
+    n = 12 if quick else 30
+    floor, kb = encode_floor(_fast, n)
+    _MASKS.clear()
+    out["build_12k_binary"], out["floor_12k_encode_zip_layers_per_s"] = k12, floor
+    rows.append(
+        (
+            f"build 11520×5120 binary (19 µm, 200 × 90 mm), slope {hk[0]:g}→{hk[1]:g} mm",
+            f"{k12['layers_per_s']:.1f} layers/s",
+            f"target ≥ 20; {k12['maxrss_mb']:.0f} MB peak (target < 600)",
+        )
+    )
+    rows.append(
+        (
+            "  floor: dlpprep PNG + zip of 12K masks, 2 processes",
+            f"{floor:.1f} layers/s",
+            f"{kb / 1024:.0f} KB/layer; build reaches {k12['layers_per_s'] / floor:.0%}",
+        )
+    )
+    hd = (2.0, 6.0) if quick else (4.0, 14.0)
+    binary = slope(tmp, FULL_FRAME_JOB, "bin_", hd, "--no-check")
+    aa = slope(
+        tmp, dict(FULL_FRAME_JOB, slicing={"antialias": "gradient"}), "aa_", hd, "--no-check"
+    )
+    out["build_gradient_aa_slope"], out["build_binary_slope"] = aa, binary
+    rows.append(
+        (
+            f"build 1920×1080 anti-aliased (gradient), slope {hd[0]:g}→{hd[1]:g} mm",
+            f"{aa['layers_per_s']:.0f} layers/s",
+            f"target ≥ 100; floor: binary, same job {binary['layers_per_s']:.0f} layers/s",
+        )
+    )
+    return rows
+
+
+def _inflate(i: int) -> int:
+    return _ARCHIVE[0].read_layer(i).shape[0]
+
+
+_ARCHIVE: list = []
+
+
+def decode_floor(path: Path, procs: int = 2) -> float:
+    """layers/s of merely reading and inflating every layer of an archive on `procs` processes."""
+    from dlpprep.inspect.readers import open_archive
+
+    _ARCHIVE[:] = [open_archive(path)]
+    n = _ARCHIVE[0].layer_count
+    t = time.perf_counter()
+    with mp.get_context("fork").Pool(procs) as pool:
+        for _ in pool.imap(_inflate, range(n), chunksize=16):
+            pass
+    _ARCHIVE.clear()
+    return n / (time.perf_counter() - t)
+
+
+def run_inspect(path: Path) -> dict:
+    """`dlpprep inspect --json` in a fresh process: wall time, peak RSS of it and its workers."""
+    code = (
+        "import resource, subprocess, sys, time, json;"
+        "t=time.perf_counter();"
+        f"r=subprocess.run([sys.executable,'-m','dlpprep','inspect',{str(path)!r},'--json','-q'],"
+        "capture_output=True,text=True);"
+        "dt=time.perf_counter()-t;"
+        "ru=resource.getrusage(resource.RUSAGE_CHILDREN);"
+        "print(json.dumps({'rc':r.returncode,'s':dt,'maxrss_mb':ru.ru_maxrss/1024}))"
+    )
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    return json.loads(done.stdout)
+
+
+def check_rows(
+    tmp: Path, quick: bool, out: dict, full_zip: Path, vert_zip: Path
+) -> list[tuple[str, str, str]]:
+    """inspect against the decode floor; checked builds against unchecked ones, alternated."""
+    rows = []
+    if full_zip.exists():
+        ins, floor = run_inspect(full_zip), decode_floor(full_zip)
+        n = open_layers(full_zip)
+        out["inspect_full_hd"] = dict(ins, layers=n, floor_layers_per_s=floor)
+        rows.append(
+            (
+                f"inspect 1920×1080, {n} layers (start-up included)",
+                f"{n / ins['s']:.0f} layers/s",
+                f"target ≥ 100; floor: reading + inflating them {floor:.0f} layers/s",
+            )
+        )
+    vert = REPO / "examples" / ("vertebra-L2-45.yaml")
+    if quick or not vert.exists():
+        return rows
+    pair = {"check": [], "no": []}
+    for _ in range(2):  # alternated, so a change of machine load hits both alike
+        pair["check"].append(run_build(vert, tmp / "v45.zip", "--jobs", "2")["s"])
+        pair["no"].append(run_build(vert, tmp / "v45n.zip", "--jobs", "2", "--no-check")["s"])
+    ratio = max(c / n for c, n in zip(pair["check"], pair["no"], strict=True))
+    out["vertebra45_checked_vs_unchecked"] = dict(pair, ratio_worst=ratio)
+    rows.append(
+        (
+            "vertebra L2 at 45°: build with checks vs --no-check",
+            f"{min(pair['check']):.1f} s vs {min(pair['no']):.1f} s",
+            f"{ratio:.2f}× (target ≤ 3×)",
+        )
+    )
+    if vert_zip.exists():
+        ins, floor = run_inspect(vert_zip), decode_floor(vert_zip)
+        out["inspect_vertebra"] = dict(ins, floor_layers_per_s=floor)
+        rows.append(
+            (
+                f"inspect --json of the vertebra L2 archive ({open_layers(vert_zip)} layers)",
+                f"{ins['s']:.1f} s, {ins['maxrss_mb']:.0f} MB",
+                f"target ≤ 20 s, < 400 MB; floor: reading + inflating {floor:.0f} layers/s",
+            )
+        )
+    return rows
+
+
+def open_layers(path: Path) -> int:
+    with zipfile.ZipFile(path) as zf:
+        return sum(1 for n in zf.namelist() if n[:-4].isdigit())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer layers (a smoke run)")
@@ -203,6 +366,7 @@ def main() -> None:
     args = ap.parse_args()
     out: dict = {"cpu_count": os.cpu_count(), "deflate": DEFLATE_BACKEND}
     tmp = Path(tempfile.mkdtemp(prefix="dlpprep-bench-"))
+    atexit.register(shutil.rmtree, tmp, True)  # only what this run made, also on failure
     rows: list[tuple[str, str, str]] = []
 
     spec, base = parse_job(FULL_FRAME_JOB, tmp)
@@ -230,9 +394,9 @@ def main() -> None:
     if args.quick:
         job_full["object"] = {"box": {"size_mm": [94, 52, 6]}}
     p = write_job(tmp, job_full, "full")
-    e2e = run_build(p, tmp / "full.zip", "--jobs", "2")
+    e2e = run_build(p, tmp / "full.zip", "--jobs", "2", "--no-check")
     out["build_binary_jobs2"] = e2e
-    e2e1 = run_build(p, tmp / "full1.zip", "--jobs", "1")
+    e2e1 = run_build(p, tmp / "full1.zip", "--jobs", "1", "--no-check")
     out["build_binary_jobs1"] = e2e1
 
     # floors on the same masks (a sample of the job's layers, rendered once)
@@ -279,7 +443,7 @@ def main() -> None:
     if not args.quick:
         job_aa["object"] = {"box": {"size_mm": [94, 52, 10]}}
     p = write_job(tmp, job_aa, "aa")
-    aa = run_build(p, tmp / "aa.zip", "--jobs", "2")
+    aa = run_build(p, tmp / "aa.zip", "--jobs", "2", "--no-check")
     out["build_gradient_aa_jobs2"] = aa
     rows.append(
         (
@@ -293,7 +457,7 @@ def main() -> None:
     for n in (200, 2000) if not args.quick else (40, 400):
         job_m = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [94, 52, n * 0.05]}})
         p = write_job(tmp, job_m, f"mem{n}")
-        m = run_build(p, tmp / f"mem{n}.zip", "--jobs", "2")
+        m = run_build(p, tmp / f"mem{n}.zip", "--jobs", "2", "--no-check")
         out[f"build_{n}_layers"] = m
         (tmp / f"mem{n}.zip").unlink()
     lo, hi = (200, 2000) if not args.quick else (40, 400)
@@ -311,7 +475,7 @@ def main() -> None:
     mr = mesh_route(40 if args.quick else 100)
     cube = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [10, 10, 10]}})
     p = write_job(tmp, cube, "cube")
-    c = run_build(p, tmp / "cube.zip", "--jobs", "2")
+    c = run_build(p, tmp / "cube.zip", "--jobs", "2", "--no-check")
     out["mesh_route"] = mr
     out["build_cube_10mm"] = c
     rows.append(
@@ -326,7 +490,7 @@ def main() -> None:
     # vertebra (mesh object) on the D4K
     vert = REPO / "examples" / "vertebra-L2.yaml"
     if vert.exists():
-        v = run_build(vert, tmp / "vertebra.zip", "--jobs", "2")
+        v = run_build(vert, tmp / "vertebra.zip", "--jobs", "2", "--no-check")
         out["build_vertebra_d4k"] = v
         rows.append(
             (
@@ -335,6 +499,9 @@ def main() -> None:
                 f"{v['s']:.1f} s",
             )
         )
+
+    rows += frame_and_grey_rows(tmp, args.quick, out)
+    rows += check_rows(tmp, args.quick, out, tmp / "full.zip", tmp / "vertebra.zip")
 
     w = max(len(r[0]) for r in rows)
     print(f"{'benchmark':<{w}}  {'result':<22}  ratio / note")

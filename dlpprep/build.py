@@ -204,6 +204,7 @@ _THUMB_STEP = 1
 _CHECK = False
 _BELOW: tuple[int, Any] | None = None  # (layer, its check state) for the next layer's islands
 _FRAME: tuple | None = None  # this worker's layer buffer and window views (_frame_views)
+_PARTS: Any = None  # a plate's dlpprep.inspect.parts.PartsMask, when checking
 
 
 @dataclass
@@ -242,14 +243,15 @@ def _reuse_freed_memory() -> None:
         pass
 
 
-def _init_worker(setup: SliceSetup, step: int, check: bool = False) -> None:
-    global _WORKER, _THUMB_STEP, _CHECK, _BELOW, _FRAME
+def _init_worker(setup: SliceSetup, step: int, check: bool = False, parts: Any = None) -> None:
+    global _WORKER, _THUMB_STEP, _CHECK, _BELOW, _FRAME, _PARTS
     _reuse_freed_memory()
     _WORKER = make_slicer(setup)
     _THUMB_STEP = step
     _CHECK = check
     _BELOW = None
     _FRAME = None
+    _PARTS = parts
 
 
 def _frame_views() -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]:
@@ -288,6 +290,10 @@ def _render(k: int) -> RenderedLayer:
     )
     top = rows[::_THUMB_STEP, 1::_THUMB_STEP] > 127
     stats = _check_layer(k, image, off) if _CHECK else None
+    if stats is not None and _PARTS is not None:
+        from dlpprep.inspect.analysis import part_stats
+
+        stats.parts = part_stats(rows[:, 1:], k, _PARTS)
     return RenderedLayer(k, png, solid, hashlib.sha256(png).hexdigest(), top, stats)
 
 
@@ -353,20 +359,20 @@ def _classify(k: int, cur: np.ndarray, prev: np.ndarray) -> list:
 
 
 def render_layers(
-    setup: SliceSetup, jobs: int = 1, step: int = 8, check: bool = False
+    setup: SliceSetup, jobs: int = 1, step: int = 8, check: bool = False, parts: Any = None
 ) -> Iterator[RenderedLayer]:
     """Layers in order, rendered by ``jobs`` processes (1: in this process); with ``check``,
-    each carries its print-readiness statistics."""
+    each carries its print-readiness statistics (and, with ``parts``, a plate's parts')."""
     n = setup.layer_count
     if hasattr(setup, "prepare"):  # a plate's sequential pass (prune, islands) before forking
         setup.prepare()
     if jobs <= 1 or n < 4:
-        _init_worker(setup, step, check)
+        _init_worker(setup, step, check, parts)
         for k in range(n):
             yield _render(k)
         return
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    with ctx.Pool(jobs, initializer=_init_worker, initargs=(setup, step, check)) as pool:
+    with ctx.Pool(jobs, initializer=_init_worker, initargs=(setup, step, check, parts)) as pool:
         chunk = max(1, min(8, n // (jobs * 8)))
         if setup.skin_mm > 0 or check:  # consecutive layers share their neighbours' work
             chunk = max(chunk, min(32, n // (jobs * 4)))
@@ -428,7 +434,13 @@ def build(
     height_map: np.ndarray | None = None
     writer = WRITERS[job.format](job.output, meta)
     try:
-        for r in render_layers(setup, jobs, step, check):
+        parts = None
+        if check and hasattr(setup, "parts"):  # a plate: its parts apart from pad and pillars
+            from dlpprep.inspect.parts import PartsMask
+
+            doc = {**meta.info, "printer": pr.model_dump(mode="json")}
+            parts = PartsMask.from_doc(doc, setup.layer_mm)
+        for r in render_layers(setup, jobs, step, check, parts):
             writer.add_layer(r.index, r.png)
             if check:
                 stats.append(r.stats)

@@ -162,7 +162,50 @@ def test_build_checks_by_default_and_no_check_skips(tmp_path):
     out = tmp_path / "c45.zip"
     r = run_cli("build", EXAMPLES / "walker2017-porous-cube-45.yaml", "-o", out, "-q")
     assert r.returncode == 0, r.stderr
-    assert "checked 283 layers" in r.stderr and "empty layer(s): 0–3" in r.stderr
-    assert "island(s)" in r.stderr and "boundary-stub" in r.stderr
+    said = " ".join(r.stderr.split())
+    assert "checked 283 layers" in said and "empty layer(s): 0–3" in said
+    assert "65 island(s)" in said and "boundary-stub" in said
     r = run_cli("build", EXAMPLES / "walker2017-porous-cube-45.yaml", "-o", out, "-q", "--no-check")
     assert r.returncode == 0 and "checked" not in r.stderr and "island" not in r.stderr
+
+
+def test_plate_parts_are_measured_apart_from_pad_and_supports(tmp_path, write_job):
+    """Two tilted porous cubes on pillars and a pad: the parts read their design, the whole
+    archive (pad and pillars folded in) does not."""
+    job = write_job(
+        {
+            "name": "two",
+            "printer": "envisiontec-perfactory-p3-mini-multilens",
+            "printer_overrides": {
+                "projector": {"resolution_px": [400, 240]},
+                "build": {"area_mm": [20, 12]},
+            },
+            "parts": [
+                {
+                    "name": "cube",
+                    "object": {"box": {"size_mm": [6, 6, 6]}},
+                    "scaffold": {"pore_um": 1400, "strut_um": 400},
+                    "orientation": 45,
+                    "copies": 2,
+                }
+            ],
+            "supports": {"enabled": True},
+            "boundary": "keep",
+            "base": {"thickness_mm": 0.5, "margin_mm": 0.5},
+        }
+    )
+    out = tmp_path / "two.zip"
+    r = run_cli("build", job, "-o", out, "-q", check=True)
+    said = " ".join(r.stderr.split())  # the console wraps lines
+    assert "of the parts in their envelopes (designed 0.8825" in said, said
+    res = inspect_archive(out)
+    parts = res.to_dict()["parts"]
+    assert parts["names"] == ["cube #1", "cube #2"]
+    assert abs(parts["porosity"] - 0.8825) < 0.01
+    # the renderer's own count of part pixels (supports and pad apart), from dlpprep.json:
+    # clearing the pillars' footprints takes a little of the part near each contact
+    rendered = res.archive.dlpprep["plate"]["volumes_mm3"]["part_mm3"]
+    assert 0.95 * rendered <= parts["solid_volume_mm3"] <= rendered + 1e-6
+    assert res.solid_volume_mm3 > 1.2 * parts["solid_volume_mm3"]  # pad and pillars
+    assert 0.9 * 400 <= res.features.strut_um <= 1.15 * 400
+    assert 0.9 * 1400 <= res.features.pore_um <= 1.15 * 1400

@@ -22,6 +22,7 @@ from dlpprep.inspect.analysis import (
 )
 from dlpprep.inspect.curing import check_exposure
 from dlpprep.inspect.features import measure_sampled
+from dlpprep.inspect.parts import PartsMask
 from dlpprep.inspect.readers import Archive, open_archive
 from dlpprep.profiles import PrinterProfile, ResinProfile
 
@@ -59,7 +60,8 @@ def inspect_archive(
     if stats is None:
         res = analyse_layers(archive, threshold, min_support_px, step("layers"), jobs)
     else:
-        res = analysis_from_stats(archive, threshold, stats)
+        mask = PartsMask.from_doc(archive.dlpprep, archive.layer_height_mm)
+        res = analysis_from_stats(archive, threshold, stats, mask if stats[0].parts else None)
     res.designed = _designed(archive)
     if features and res.bbox is not None:
         res.features = _feature_sizes(res, archive, threshold, feature_band)
@@ -84,17 +86,30 @@ def inspect_archive(
 
 
 def _feature_sizes(res: Analysis, archive: Archive, threshold: int, band: bool):
-    """Realised strut (and, in a porous part, pore) sizes on sampled sections."""
+    """Realised strut (and, in a porous part, pore) sizes on sampled sections; on a plate, of
+    its first part alone (pad and pillars left out, :mod:`dlpprep.inspect.parts`)."""
     sizes = [v for k, v in res.designed.items() if k in ("strut_um", "pore_um")]
     window = 0.6 * max(sizes) / 1000.0 if sizes else DEFAULT_WINDOW_MM
     window = max(window, 3 * max(archive.pixel_pitch_um) / 1000.0)
-    nz = [k for k, s in enumerate(res.solid_px) if s > 0]
-    porous = "pore_um" in res.designed or (res.porosity or 0.0) >= POROUS_AT_LEAST
+    read, bbox, hulls, solid = archive.iter_layers, res.bbox, res.hulls, res.solid_px
+    porosity = res.porosity
+    if res.parts is not None:
+        pa = res.parts
+        if pa.first_bbox is None:
+            return None
+        bbox, hulls, porosity = pa.first_bbox, pa.first_hulls, pa.porosity
+        solid = [st.coverage if st else 0.0 for st in pa.first_layers]
+
+        def read(lo, hi):
+            return pa.mask.masked_layers(archive.iter_layers(lo, hi), 0, lo)
+
+    nz = [k for k, s in enumerate(solid) if s > 0]
+    porous = "pore_um" in res.designed or (porosity or 0.0) >= POROUS_AT_LEAST
     return measure_sampled(
-        archive.iter_layers,
+        read,
         archive.layer_count,
-        res.bbox,
-        res.hulls,
+        bbox,
+        hulls,
         archive.pixel_pitch_um,
         archive.layer_height_mm,
         threshold,

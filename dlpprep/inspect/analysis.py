@@ -48,6 +48,82 @@ class Island:
 
 
 @dataclass
+class PartsAnalysis:
+    """A plate's parts measured apart from the pad and the pillars (:mod:`.parts`): each part's
+    own envelope (3-D hull of its solid), so the gaps between parts are no envelope either."""
+
+    mask: Any  # dlpprep.inspect.parts.PartsMask
+    solid_px: list[float]  # per layer, all parts
+    envelope_px: list[float]
+    first_bbox: tuple[int, int, int, int] | None  # part 0's solid box (its feature sizes)
+    first_hulls: list[np.ndarray]
+    first_layers: list[LayerStats | None]
+
+    @property
+    def porosity(self) -> float | None:
+        env = sum(self.envelope_px)
+        return None if env <= 0 else 1.0 - sum(self.solid_px) / env
+
+    def to_dict(self, voxel_mm3: float) -> dict[str, Any]:
+        por = self.porosity
+        return {
+            "names": [p.name for p in self.mask.parts],
+            "porosity": None if por is None else round(por, 5),
+            "solid_volume_mm3": round(sum(self.solid_px) * voxel_mm3, 4),
+            "envelope_volume_mm3": round(sum(self.envelope_px) * voxel_mm3, 4),
+            "excluded": f"{self.mask.pad_layers} pad layers; "
+            f"{sum(len(p.pillars) for p in self.mask.parts)} support pillars' footprints",
+        }
+
+
+def parts_analysis(mask: Any, stats: list[LayerStats]) -> PartsAnalysis:
+    """Stitch the per-layer part statistics into each part's envelope and the parts' porosity."""
+    n = len(stats)
+    solid, env = [0.0] * n, [0.0] * n
+    first_hulls: list[np.ndarray] = []
+    first_bbox, first_layers = None, []
+    for i in range(len(mask.parts)):
+        per = [st.parts[i] if st.parts else None for st in stats]
+        hulls = [p.hull if p is not None else np.zeros((0, 2)) for p in per]
+        sections = geometry.hull3d_sections(hulls)
+        for k, p in enumerate(per):
+            if p is not None:
+                solid[k] += p.coverage
+                env[k] += max(sections[k][0], p.coverage)
+        if i == 0:
+            first_hulls, first_layers = [v for _, v in sections], per
+            boxes = [p.box for p in per if p is not None and p.box is not None]
+            if boxes:
+                first_bbox = (
+                    min(b[0] for b in boxes),
+                    max(b[1] for b in boxes),
+                    min(b[2] for b in boxes),
+                    max(b[3] for b in boxes),
+                )
+    return PartsAnalysis(mask, solid, env, first_bbox, first_hulls, first_layers)
+
+
+def part_stats(img: np.ndarray, k: int, mask: Any, threshold: int = 128) -> list:
+    """Layer k's statistics of each part of a plate alone (None where it has no layer k)."""
+    out: list[LayerStats | None] = []
+    for i, p in enumerate(mask.parts):
+        crop = mask.part_crop(img, k, i)
+        if crop is None:
+            out.append(None)
+            continue
+        st, _ = layer_stats(
+            crop,
+            None,
+            threshold,
+            offset=(p.rect[0], p.rect[2]),
+            shape=img.shape,
+            find_islands=False,
+        )
+        out.append(st)
+    return out
+
+
+@dataclass
 class Analysis:
     archive: Archive
     threshold: int
@@ -61,6 +137,7 @@ class Analysis:
     montage_layers: list[int] = field(default_factory=list)  # evenly spaced, for previews
     features: FeatureSizes | None = None
     exposure: ExposureCheck | None = None
+    parts: PartsAnalysis | None = None  # a plate's parts apart from pad and supports
     designed: dict[str, float] = field(default_factory=dict)
     issues: list[str] = field(default_factory=list)
 
@@ -152,6 +229,7 @@ class Analysis:
             "over_height": bool(
                 a.machine_z_mm is not None and self.height_mm > a.machine_z_mm + 1e-9
             ),
+            "parts": self.parts.to_dict(self.voxel_mm3) if self.parts else None,
             "features": self.features.to_dict() if self.features else None,
             "designed": self.designed or None,
             "exposure_check": self.exposure.to_dict() if self.exposure else None,
@@ -171,6 +249,7 @@ class LayerStats:
     hull: np.ndarray  # convex hull vertices (x, y) of the solid pixel squares
     islands: list[tuple[int, tuple[float, float]]]  # (pixels, centroid (x, y))
     classified: list[Any] = field(default_factory=list)  # dlpprep.islands.Island, if known
+    parts: list[LayerStats | None] | None = None  # a plate's parts alone (inspect.parts)
 
 
 Below = tuple[tuple[int, int, int, int], np.ndarray] | None  # (box, solid crop) of layer k−1
@@ -226,13 +305,18 @@ def analyse_layers(
     """One pass over the layers (on ``jobs`` processes, default one per core): areas,
     envelopes, islands, empty and border layers, montage."""
     from dlpprep.inspect.parallel import archive_layer_stats
+    from dlpprep.inspect.parts import PartsMask
 
-    stats = archive_layer_stats(archive, threshold, min_support_px, jobs, progress)
-    return analysis_from_stats(archive, threshold, stats)
+    mask = PartsMask.from_doc(archive.dlpprep, archive.layer_height_mm)
+    stats = archive_layer_stats(archive, threshold, min_support_px, jobs, progress, mask)
+    return analysis_from_stats(archive, threshold, stats, mask)
 
 
-def analysis_from_stats(archive: Archive, threshold: int, stats: list[LayerStats]) -> Analysis:
-    """Stitch per-layer statistics (in layer order) into the stack's :class:`Analysis`."""
+def analysis_from_stats(
+    archive: Archive, threshold: int, stats: list[LayerStats], parts_mask: Any = None
+) -> Analysis:
+    """Stitch per-layer statistics (in layer order) into the stack's :class:`Analysis` (and,
+    with ``parts_mask``, the plate's parts apart from pad and supports)."""
     res = Analysis(archive, threshold)
     n = archive.layer_count
     w, h = archive.resolution_px
@@ -258,6 +342,8 @@ def analysis_from_stats(archive: Archive, threshold: int, stats: list[LayerStats
     sections = geometry.hull3d_sections(res.hulls)
     res.hulls = [v for _, v in sections]
     res.envelope_px = [max(a, s) for (a, _), s in zip(sections, res.solid_px, strict=True)]
+    if parts_mask is not None:
+        res.parts = parts_analysis(parts_mask, stats)
     return res
 
 

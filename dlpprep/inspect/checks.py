@@ -36,7 +36,13 @@ def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
             f"(set exposure.burn_in.layers: {SL1_FIRST_SLOW_LAYERS})"
         )
     parts = [f"checked {res.archive.layer_count} layers"]
-    if res.porosity is not None and job.design is not None:
+    pp = res.parts.porosity if res.parts is not None else None
+    if pp is not None and job.design is not None:  # a plate: the parts without pad, pillars
+        parts.append(
+            f"porosity {pp:.4f} of the parts in their envelopes (designed "
+            f"{job.design.porosity:.4f}; {res.porosity:.4f} with pad and supports)"
+        )
+    elif res.porosity is not None and job.design is not None:
         parts.append(
             f"porosity {res.porosity:.4f} in the envelope (designed {job.design.porosity:.4f})"
         )

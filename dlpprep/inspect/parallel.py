@@ -12,32 +12,34 @@ import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterator
 
-from dlpprep.inspect.analysis import LayerStats, layer_stats
+from dlpprep.inspect.analysis import LayerStats, layer_stats, part_stats
 from dlpprep.inspect.readers import Archive
 
 CHUNK_LAYERS = 24  # one extra decode per chunk: ~4 % more work for far fewer hand-offs
-_READER: tuple[Archive, int, int] | None = None
+_READER: tuple | None = None
 
 
-def _init(archive: Archive, threshold: int, min_support_px: int) -> None:
+def _init(archive: Archive, threshold: int, min_support_px: int, parts) -> None:
     global _READER
-    _READER = (archive, threshold, min_support_px)
+    _READER = (archive, threshold, min_support_px, parts)
 
 
 def _chunk(bounds: tuple[int, int]) -> list[LayerStats]:
     assert _READER is not None
-    archive, threshold, min_support_px = _READER
-    return list(_stats_of(archive, bounds[0], bounds[1], threshold, min_support_px))
+    archive, threshold, min_support_px, parts = _READER
+    return list(_stats_of(archive, bounds[0], bounds[1], threshold, min_support_px, parts))
 
 
 def _stats_of(
-    archive: Archive, start: int, stop: int, threshold: int, min_support_px: int
+    archive: Archive, start: int, stop: int, threshold: int, min_support_px: int, parts=None
 ) -> Iterator[LayerStats]:
     below = None
     if start > 0:
         _, below = layer_stats(archive.read_layer(start - 1), None, threshold, find_islands=False)
     for k, img in enumerate(archive.iter_layers(start, stop), start=start):
         st, below = layer_stats(img, below, threshold, min_support_px, first=k == 0)
+        if parts is not None:
+            st.parts = part_stats(img, k, parts, threshold)
         yield st
 
 
@@ -47,20 +49,24 @@ def archive_layer_stats(
     min_support_px: int = 1,
     jobs: int | None = None,
     progress: Callable[[int], None] | None = None,
+    parts=None,
 ) -> list[LayerStats]:
-    """:class:`LayerStats` of every layer, in order, on ``jobs`` processes (default: cores)."""
+    """:class:`LayerStats` of every layer, in order, on ``jobs`` processes (default: cores);
+    with ``parts`` (a :class:`~dlpprep.inspect.parts.PartsMask`) each part's too."""
     n = archive.layer_count
     jobs = jobs or os.cpu_count() or 1
     out: list[LayerStats] = []
     if jobs <= 1 or n < 2 * CHUNK_LAYERS or "fork" not in mp.get_all_start_methods():
-        for st in _stats_of(archive, 0, n, threshold, min_support_px):
+        for st in _stats_of(archive, 0, n, threshold, min_support_px, parts):
             out.append(st)
             if progress:
                 progress(len(out))
         return out
     chunks = [(a, min(n, a + CHUNK_LAYERS)) for a in range(0, n, CHUNK_LAYERS)]
     ctx = mp.get_context("fork")
-    with ctx.Pool(jobs, initializer=_init, initargs=(archive, threshold, min_support_px)) as pool:
+    with ctx.Pool(
+        jobs, initializer=_init, initargs=(archive, threshold, min_support_px, parts)
+    ) as pool:
         for part in pool.imap(_chunk, chunks):
             out += part
             if progress:
