@@ -14,7 +14,7 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -334,28 +334,100 @@ def _check_layer(k: int, image: np.ndarray, off: tuple[int, int]):
             view, o = _image_view(_WORKER.window_mask(k - 1))
             _BELOW = (k - 1, layer_stats(view, None, offset=o, find_islands=False)[1])
         below = _BELOW[1]
-    st, state = layer_stats(image, below, first=k == 0, offset=off, shape=(h, w))
+    got: list = []
+    st, state = layer_stats(image, below, first=k == 0, offset=off, shape=(h, w), island_pixels=got)
     if st.islands and isinstance(_WORKER, Slicer):
+        r0, r1, c0, c1 = _WORKER.window
+        pr = _WORKER.setup.printer.projector
+        rows, cols = got[0][0] - off[0], got[0][1] - off[1]  # image → window indices
+        rows = (r1 - r0 - 1 - rows) if pr.mirror_y else rows
+        cols = (c1 - c0 - 1 - cols) if pr.mirror_x else cols
         cur = _window_solid(state)
-        st.classified = _classify(k, cur, _window_solid(below))
+        prev = _window_solid(below)
+        sizes = [n for n, _ in st.islands]
+        st.classified = _classify(k, cur, prev, sizes, (rows, cols, got[0][2]))
     _BELOW = (k, state)
     return st
 
 
-def _classify(k: int, cur: np.ndarray, prev: np.ndarray) -> list:
-    """Classes of layer k's islands (dlpprep.islands) from the object's envelope."""
+def _classify(k: int, cur: np.ndarray, prev: np.ndarray, sizes: list[int], pixels) -> list:
+    """Classes of layer k's islands (dlpprep.islands) from the object's envelope.
+
+    Each island (its ``pixels``: window rows, cols, labels) is classified on a box around it
+    holding it alone: a whole component, so its size and first pixel are unchanged; the
+    distance band is local; an envelope piece that reaches layer k−1 within the box reaches it
+    in the window too, so only "overhang" (a new envelope piece) is unsure, and a layer with
+    one is classified again on the box of all its solid and envelope. The classes are the
+    whole window's (tests/test_checks.py compares them)."""
+    from dlpprep.islands import SPECK_PX, classify_layer
+
+    sl, s = _WORKER, _WORKER.setup
+    env = env_prev = None
+    if s.design is not None and max(sizes) >= SPECK_PX:  # a speck is a speck regardless
+        env = sl.object_inside(s.layer_z(k), sl.xs, sl.ys)
+        env_prev = sl.object_inside(s.layer_z(k - 1), sl.xs, sl.ys)
+    band = 2.0 * max(sl.px, sl.py, s.layer_mm)
+    pad = 2 + math.ceil(band / min(sl.px, sl.py))
+    rows, cols, ids = pixels
+    order = np.argsort(ids, kind="stable")
+    rows, cols, ids = rows[order], cols[order], ids[order]
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    found = []
+    for a, b in zip(starts, np.r_[starts[1:], ids.size], strict=True):
+        found += _classify_in(k, (rows[a:b], cols[a:b]), prev, env, env_prev, pad, band)
+    if all(i.kind != "overhang" for i in found):
+        return sorted(found, key=lambda i: (i.row, i.col))
+    # an envelope piece new within its box may reach solid below outside it: the window
+    masks = (cur, prev, env, env_prev)
+    rows = np.flatnonzero(np.logical_or.reduce([m.any(axis=1) for m in masks]))
+    cols = np.flatnonzero(np.logical_or.reduce([m.any(axis=0) for m in masks]))
+    r0, c0 = int(rows[0]), int(cols[0])
+    box = (slice(r0, int(rows[-1]) + 1), slice(c0, int(cols[-1]) + 1))
+    e, ep = env[box], env_prev[box]
+    near = _near_wall(s.layer_z(k), cur[box] & ~prev[box], e, ep, band, (r0, c0))
+    found = classify_layer(k, cur[box], prev[box], e, ep, near)
+    return [replace(i, row=i.row + r0, col=i.col + c0) for i in found]
+
+
+def _classify_in(k, pixels, prev, env, env_prev, pad: int, band: float) -> list:
+    """One island (its window rows, cols) classified on a box around it alone."""
     from dlpprep.islands import classify_layer
 
-    sl = _WORKER
-    s = sl.setup
-    if s.design is None:
-        return classify_layer(k, cur, prev)
-    z, dz = s.layer_z(k), s.layer_mm
-    env = sl.object_inside(z, sl.xs, sl.ys)
-    env_prev = sl.object_inside(z - dz, sl.xs, sl.ys)
-    band = 2.0 * max(sl.px, sl.py, dz)
-    near = np.abs(np.broadcast_to(s.shape.layer_sdf(s.placement, z, sl.xs, sl.ys), cur.shape))
-    return classify_layer(k, cur, prev, env, env_prev, near <= band)
+    rows, cols = pixels
+    h, w = prev.shape
+    r0, c0 = max(0, int(rows.min()) - pad), max(0, int(cols.min()) - pad)
+    r1, c1 = min(h, int(rows.max()) + pad + 1), min(w, int(cols.max()) + pad + 1)
+    box = (slice(r0, r1), slice(c0, c1))
+    only = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+    only[rows - r0, cols - c0] = True
+    if env is None:
+        found = classify_layer(k, only, prev[box])
+    else:
+        e, ep = env[box], env_prev[box]
+        near = _near_wall(_WORKER.setup.layer_z(k), only, e, ep, band, (r0, c0))
+        found = classify_layer(k, only, prev[box], e, ep, near)
+    return [replace(i, row=i.row + r0, col=i.col + c0) for i in found]
+
+
+def _near_wall(z: float, new: np.ndarray, env, env_prev, band: float, origin=(0, 0)) -> np.ndarray:
+    """Pixels within ``band`` mm of the object's surface, where an island can be (its pixels
+    all lie over void of the layer below: ``new``). An implicit object: its distance at those
+    pixels alone. A mesh (no cheap distance): within ``band`` of its section's edge in-plane,
+    or where its section changes from the layer below (a surface crossing the layer)."""
+    sl, s = _WORKER, _WORKER.setup
+    near = np.zeros(new.shape, dtype=bool)
+    if hasattr(s.shape, "points_sdf"):
+        idx = np.flatnonzero(new)
+        i, j = np.divmod(idx, new.shape[1])
+        d = s.shape.points_sdf(s.placement, z, sl.xs[j + origin[1]], sl.ys[i + origin[0]])
+        near.ravel()[idx] = np.abs(d) <= band
+        return near
+    from dlpprep.slicer import _sign_band
+
+    edge = _sign_band(env)
+    for _ in range(max(1, round(band / min(sl.px, sl.py))) - 1):
+        edge = _sign_band(edge) | edge
+    return edge | (env ^ env_prev)
 
 
 def render_layers(

@@ -159,6 +159,7 @@ class Slicer:
         self.xs = (np.arange(self.c0, self.c1) + 0.5) * self.px
         self.ys = (np.arange(self.r0, self.r1) + 0.5) * self.py
         self._skin = None
+        self._inside_cache: list[tuple[float, np.ndarray]] = []
 
     @property
     def window(self) -> tuple[int, int, int, int]:
@@ -244,11 +245,21 @@ class Slicer:
         return gr.level_at_fraction(t).astype(np.float32)
 
     def object_inside(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        """Boolean inside-the-object mask on the grid (a mesh fills its section directly)."""
+        """Boolean inside-the-object mask on the grid (a mesh fills its section directly);
+        read-only. The last two on the window are kept: the checks' island classes reuse what
+        rendering layers k and k−1 computed."""
+        window = xs is self.xs and ys is self.ys
+        if window:
+            for zc, m in self._inside_cache:
+                if zc == z:
+                    return m
         shape, pl = self.setup.shape, self.setup.placement
         fill = getattr(shape, "layer_inside", None)
         inside = fill(pl, z, xs, ys) if fill is not None else shape.layer_sdf(pl, z, xs, ys) < 0
-        return np.broadcast_to(inside, (len(ys), len(xs)))
+        out = np.broadcast_to(inside, (len(ys), len(xs)))
+        if window:
+            self._inside_cache = [*self._inside_cache[-1:], (z, out)]
+        return out
 
     def skin_mask(self, k: int) -> np.ndarray | None:
         """Layer k's solid skin on the window (None without skin or on an empty layer)."""

@@ -209,3 +209,29 @@ def test_plate_parts_are_measured_apart_from_pad_and_supports(tmp_path, write_jo
     assert res.solid_volume_mm3 > 1.2 * parts["solid_volume_mm3"]  # pad and pillars
     assert 0.9 * 400 <= res.features.strut_um <= 1.15 * 400
     assert 0.9 * 1400 <= res.features.pore_um <= 1.15 * 1400
+
+
+def test_worker_island_classes_equal_the_whole_window_classifier(tmp_path):
+    """The workers classify each island on a small box around it; dlpprep.islands on the whole
+    window (envelope, distance band as the plate's prepare pass) gives the same classes."""
+    from dlpprep.islands import classify_layer
+    from dlpprep.slicer import Slicer
+
+    job = _cube45(tmp_path, mirror_x=True, size=(6, 6, 6))
+    result = build(job, jobs=2, check=True)
+    sl = Slicer(job.setup)
+    band = 2.0 * max(sl.px, sl.py, job.setup.layer_mm)
+    seen = 0
+    for k in range(1, result.layers):
+        z = job.setup.layer_z(k)
+        cur, prev = sl.window_mask(k) >= 128, sl.window_mask(k - 1) >= 128
+        env = sl.object_inside(z, sl.xs, sl.ys)
+        env_prev = sl.object_inside(job.setup.layer_z(k - 1), sl.xs, sl.ys)
+        sdf = np.broadcast_to(
+            job.setup.shape.layer_sdf(job.setup.placement, z, sl.xs, sl.ys), cur.shape
+        )
+        want = classify_layer(k, cur, prev, env, env_prev, np.abs(sdf) <= band)
+        assert result.stats[k].classified == want, k
+        seen += len(want)
+    kinds = {i.kind for s in result.stats for i in s.classified}
+    assert seen > 0 and "boundary-stub" in kinds

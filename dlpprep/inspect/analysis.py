@@ -265,10 +265,12 @@ def layer_stats(
     offset: tuple[int, int] = (0, 0),
     shape: tuple[int, int] | None = None,
     find_islands: bool = True,
+    island_pixels: list | None = None,
 ) -> tuple[LayerStats, Below]:
     """Layer statistics of ``img`` (a crop of the image at ``offset`` = (row, col), or the
     whole image) and the state the next layer needs. ``below`` is what this function returned
     for the layer underneath (None: that layer was empty); layer 0 (``first``) has no islands.
+    ``island_pixels``, if given, receives the islands' (rows, cols, labels) in image pixels.
     """
     shape = shape or img.shape
     box, crop = _solid_window(img, threshold)
@@ -290,8 +292,12 @@ def layer_stats(
                 sup[r0 - box[0] : r1 - box[0], c0 - box[2] : c1 - box[2]] = prev[
                     r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0
                 ]
-        for pixels, (cx, cy) in geometry.islands(solid, sup, min_support_px):
+        got: list = []
+        for pixels, (cx, cy) in geometry.islands(solid, sup, min_support_px, got):
             found.append((pixels, (cx + box[2], cy + box[0])))
+        if island_pixels is not None and got:  # (rows, cols, label) in image pixels
+            r, c = np.divmod(got[0][0], solid.shape[1])
+            island_pixels.append((r + box[0], c + box[2], got[0][1]))
     return LayerStats(shape, crop[1], box, hull, found), (box, solid)
 
 

@@ -72,10 +72,14 @@ def hull_mask(
 
 
 def islands(
-    solid: np.ndarray, below: np.ndarray | None, min_support_px: int = 1
+    solid: np.ndarray,
+    below: np.ndarray | None,
+    min_support_px: int = 1,
+    pixels: list | None = None,
 ) -> list[tuple[int, tuple[float, float]]]:
     """Connected components (8-connected) of ``solid`` resting on fewer than ``min_support_px``
-    solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y))."""
+    solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y)).
+    ``pixels``, if given, receives the flat indices of the islands' pixels and their labels."""
     if below is None or not solid.any():
         return []
     lab, n = ndimage.label(solid, structure=EIGHT)
@@ -94,6 +98,8 @@ def islands(
     keep = is_float[ids]
     idx, ids = idx[keep], ids[keep]
     size = np.bincount(ids, minlength=n + 1)
+    if pixels is not None:
+        pixels.append((idx, ids))
     rows, cols = np.divmod(idx, solid.shape[1])
     sy = np.bincount(ids, weights=rows + 0.5, minlength=n + 1)
     sx = np.bincount(ids, weights=cols + 0.5, minlength=n + 1)
