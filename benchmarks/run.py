@@ -30,7 +30,7 @@ sys.path.insert(0, str(REPO))
 
 from dlpprep.build import resolve  # noqa: E402
 from dlpprep.design.tpms import GYROID, separable_layer  # noqa: E402
-from dlpprep.export.png import DEFLATE_BACKEND, encode_gray  # noqa: E402
+from dlpprep.export.png import DEFLATE_BACKEND, encode_gray, encode_gray_rows  # noqa: E402
 from dlpprep.job import parse_job  # noqa: E402
 from dlpprep.slicer import Slicer  # noqa: E402
 
@@ -91,6 +91,10 @@ def _pillow(i: int) -> bytes:
 
 def _fast(i: int) -> bytes:
     return encode_gray(_MASKS[i % len(_MASKS)])
+
+
+def _rows(i: int) -> bytes:
+    return encode_gray_rows(_MASKS[i % len(_MASKS)])  # masks laid out as PNG rows already
 
 
 def encode_floor(encoder, n: int, procs: int = 2) -> tuple[float, int]:
@@ -237,9 +241,13 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
     k12 = slope(tmp, K12_JOB, "k12_", hk, "--no-check")
     spec, _ = parse_job(K12_JOB, tmp)
     s = Slicer(resolve(spec, tmp).setup)
-    _MASKS.extend(s.layer(k) for k in (3, 11, 19))  # 3 masks of 59 MB, encoded in turn
+    for k in (3, 11, 19):  # 3 masks of 59 MB, laid out as PNG rows, encoded in turn
+        m = s.layer(k)
+        rows = np.zeros((m.shape[0], m.shape[1] + 1), dtype=np.uint8)
+        rows[:, 1:] = m
+        _MASKS.append(rows)
     n = 12 if quick else 30
-    floor, kb = encode_floor(_fast, n)
+    floor, kb = encode_floor(_rows, n)
     _MASKS.clear()
     out["build_12k_binary"], out["floor_12k_encode_zip_layers_per_s"] = k12, floor
     rows.append(
@@ -251,7 +259,7 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
     )
     rows.append(
         (
-            "  floor: dlpprep PNG + zip of 12K masks, 2 processes",
+            "  floor: deflate + zip of rendered 12K masks, 2 processes",
             f"{floor:.1f} layers/s",
             f"{kb / 1024:.0f} KB/layer; build reaches {k12['layers_per_s'] / floor:.0%}",
         )
