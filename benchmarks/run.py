@@ -243,9 +243,9 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
     s = Slicer(resolve(spec, tmp).setup)
     for k in (3, 11, 19):  # 3 masks of 59 MB, laid out as PNG rows, encoded in turn
         m = s.layer(k)
-        rows = np.zeros((m.shape[0], m.shape[1] + 1), dtype=np.uint8)
-        rows[:, 1:] = m
-        _MASKS.append(rows)
+        buf = np.zeros((m.shape[0], m.shape[1] + 1), dtype=np.uint8)
+        buf[:, 1:] = m
+        _MASKS.append(buf)
     n = 12 if quick else 30
     floor, kb = encode_floor(_rows, n)
     _MASKS.clear()
