@@ -422,11 +422,11 @@ def _near_wall(z: float, new: np.ndarray, env, env_prev, band: float, origin=(0,
         d = s.shape.points_sdf(s.placement, z, sl.xs[j + origin[1]], sl.ys[i + origin[0]])
         near.ravel()[idx] = np.abs(d) <= band
         return near
-    from dlpprep.slicer import _sign_band
+    from dlpprep.slicer import sign_band
 
-    edge = _sign_band(env)
+    edge = sign_band(env)
     for _ in range(max(1, round(band / min(sl.px, sl.py))) - 1):
-        edge = _sign_band(edge) | edge
+        edge = sign_band(edge) | edge
     return edge | (env ^ env_prev)
 
 

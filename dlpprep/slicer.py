@@ -363,7 +363,7 @@ class Slicer:
         rect = self._inside_rect(z)
         if rect is None:
             inside = np.ascontiguousarray(self.object_inside(z, xs, ys))
-            band = np.flatnonzero(_sign_band(inside))
+            band = np.flatnonzero(sign_band(inside))
             out *= inside
         elif rect is False:
             band = np.zeros(0, dtype=np.int64)
@@ -563,7 +563,7 @@ def _rect_band(rect: tuple[int, int, int, int], h: int, w: int) -> np.ndarray:
         ea, eb, fa, fb = max(0, ra - 1), min(h, rb + 1), max(0, ca - 1), min(w, cb + 1)
         rows, cols = np.arange(ea, eb), np.arange(fa, fb)
         ins = ((rows >= r0) & (rows < r1))[:, None] & ((cols >= c0) & (cols < c1))[None, :]
-        i, j = np.nonzero(_sign_band(ins)[ra - ea : rb - ea, ca - fa : cb - fa])
+        i, j = np.nonzero(sign_band(ins)[ra - ea : rb - ea, ca - fa : cb - fa])
         found.append((i + ra) * w + (j + ca))
     if not found:
         return np.zeros(0, dtype=np.int64)
@@ -571,7 +571,7 @@ def _rect_band(rect: tuple[int, int, int, int], h: int, w: int) -> np.ndarray:
     return idx[np.concatenate(([True], idx[1:] != idx[:-1]))]
 
 
-def _sign_band(inside: np.ndarray) -> np.ndarray:
+def sign_band(inside: np.ndarray) -> np.ndarray:
     """Pixels that differ from one of their 8 neighbours: where an edge can cross a pixel."""
     band = np.zeros_like(inside)
     h, w = inside.shape

@@ -16,12 +16,12 @@ from dlpprep.inspect.analysis import (
     Analysis,
     Island,
     LayerStats,
-    analyse_layers,
     analysis_from_stats,
     collect_issues,
 )
 from dlpprep.inspect.curing import check_exposure
 from dlpprep.inspect.features import measure_sampled
+from dlpprep.inspect.parallel import analyse_layers
 from dlpprep.inspect.parts import PartsMask
 from dlpprep.inspect.readers import Archive, open_archive
 from dlpprep.profiles import PrinterProfile, ResinProfile

@@ -18,7 +18,6 @@ Definitions (docs/inspect.md):
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -299,23 +298,6 @@ def layer_stats(
             r, c = np.divmod(got[0][0], solid.shape[1])
             island_pixels.append((r + box[0], c + box[2], got[0][1]))
     return LayerStats(shape, crop[1], box, hull, found), (box, solid)
-
-
-def analyse_layers(
-    archive: Archive,
-    threshold: int = 128,
-    min_support_px: int = 1,
-    progress: Callable[[int], None] | None = None,
-    jobs: int | None = None,
-) -> Analysis:
-    """One pass over the layers (on ``jobs`` processes, default one per core): areas,
-    envelopes, islands, empty and border layers, montage."""
-    from dlpprep.inspect.parallel import archive_layer_stats
-    from dlpprep.inspect.parts import PartsMask
-
-    mask = PartsMask.from_doc(archive.dlpprep, archive.layer_height_mm)
-    stats = archive_layer_stats(archive, threshold, min_support_px, jobs, progress, mask)
-    return analysis_from_stats(archive, threshold, stats, mask)
 
 
 def analysis_from_stats(

@@ -12,7 +12,14 @@ import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterator
 
-from dlpprep.inspect.analysis import LayerStats, layer_stats, part_stats
+from dlpprep.inspect.analysis import (
+    Analysis,
+    LayerStats,
+    analysis_from_stats,
+    layer_stats,
+    part_stats,
+)
+from dlpprep.inspect.parts import PartsMask
 from dlpprep.inspect.readers import Archive
 
 CHUNK_LAYERS = 24  # one extra decode per chunk: ~4 % more work for far fewer hand-offs
@@ -72,3 +79,17 @@ def archive_layer_stats(
             if progress:
                 progress(len(out))
     return out
+
+
+def analyse_layers(
+    archive: Archive,
+    threshold: int = 128,
+    min_support_px: int = 1,
+    progress: Callable[[int], None] | None = None,
+    jobs: int | None = None,
+) -> Analysis:
+    """One pass over the layers (on ``jobs`` processes, default one per core): areas,
+    envelopes, islands, empty and border layers, montage."""
+    mask = PartsMask.from_doc(archive.dlpprep, archive.layer_height_mm)
+    stats = archive_layer_stats(archive, threshold, min_support_px, jobs, progress, mask)
+    return analysis_from_stats(archive, threshold, stats, mask)
