@@ -15,7 +15,7 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +26,7 @@ from dlpprep.design.grading import make_grade, solve_scaffold
 from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
 from dlpprep.errors import JobError
 from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord, output_target
-from dlpprep.export.png import encode_gray, encode_rgb
+from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
 from dlpprep.placement import orientation_matrix, place
@@ -220,6 +220,10 @@ def _check(job: ResolvedJob) -> list[str]:
 
 _WORKER: Slicer | None = None
 _THUMB_STEP = 1
+_CHECK = False
+_BELOW: tuple[int, Any] | None = None  # (layer, its check state) for the next layer's islands
+_FRAME: tuple | None = None  # this worker's layer buffer and window views (_frame_views)
+_PARTS: Any = None  # a plate's dlpprep.inspect.parts.PartsMask, when checking
 
 
 @dataclass
@@ -229,6 +233,7 @@ class RenderedLayer:
     solid_px: float
     sha256: str
     top: np.ndarray  # coarse boolean sample of the layer, for the preview
+    stats: Any = None  # dlpprep.inspect.analysis.LayerStats when checking
 
 
 def _thumb_step(printer: PrinterProfile, max_side: int = 400) -> int:
@@ -257,39 +262,209 @@ def _reuse_freed_memory() -> None:
         pass
 
 
-def _init_worker(setup: SliceSetup, step: int) -> None:
-    global _WORKER, _THUMB_STEP
+def _init_worker(setup: SliceSetup, step: int, check: bool = False, parts: Any = None) -> None:
+    global _WORKER, _THUMB_STEP, _CHECK, _BELOW, _FRAME, _PARTS
     _reuse_freed_memory()
     _WORKER = make_slicer(setup)
     _THUMB_STEP = step
+    _CHECK = check
+    _BELOW = None
+    _FRAME = None
+    _PARTS = parts
 
 
-def _init_pool_worker(setup: SliceSetup, step: int) -> None:
+def _frame_views() -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]:
+    """This worker's layer buffer as PNG rows (H, W + 1; column 0 the filter byte, 0) and two
+    views of the part's window in it: indexed as the window mask (the profile's mirror
+    applied by the view's strides) and as the image shows it, with its top-left (row, col).
+    Allocated once: only the window is ever written, so the rest of the frame stays black."""
+    global _FRAME
+    pr = _WORKER.setup.printer
+    w, h = pr.resolution
+    if _FRAME is None or _FRAME[0].shape != (h, w + 1):
+        rows = np.zeros((h, w + 1), dtype=np.uint8)
+        r0, r1, c0, c1 = _WORKER.window
+        ir0 = h - r1 if pr.projector.mirror_y else r0
+        ic0 = w - c1 if pr.projector.mirror_x else c0
+        image = rows[ir0 : ir0 + r1 - r0, 1 + ic0 : 1 + ic0 + c1 - c0]
+        win = image[:, ::-1] if pr.projector.mirror_x else image
+        win = win[::-1] if pr.projector.mirror_y else win
+        _FRAME = (rows, win, image, (ir0, ic0))
+    return _FRAME
+
+
+def _init_pool_worker(setup: SliceSetup, step: int, check: bool, parts: Any) -> None:
     """A worker's start: SIGINT ignored (the parent decides), SIGTERM ends it quietly."""
     worker_signals()
-    _init_worker(setup, step)
+    _init_worker(setup, step, check, parts)
 
 
 def _render(k: int) -> RenderedLayer:
     assert _WORKER is not None
-    img = _WORKER.layer(k)
-    png = encode_gray(img)
+    rows, win, image, off = _frame_views()
+    win[...] = 0
+    if _WORKER.setup.antialias == "none" and hasattr(_WORKER, "binary_into"):
+        _WORKER.binary_into(k, win)
+    else:
+        win[...] = _WORKER.window_mask(k)
+    png = encode_gray_rows(rows)
     solid = (
-        float(np.count_nonzero(img))
+        float(np.count_nonzero(image))
         if _WORKER.setup.antialias == "none"
-        else (float(img.sum(dtype=np.uint64)) / 255.0)
+        else (float(image.sum(dtype=np.uint64)) / 255.0)
     )
-    top = img[::_THUMB_STEP, ::_THUMB_STEP] > 127
-    return RenderedLayer(k, png, solid, hashlib.sha256(png).hexdigest(), top)
+    top = rows[::_THUMB_STEP, 1::_THUMB_STEP] > 127
+    stats = _check_layer(k, image, off) if _CHECK else None
+    if stats is not None and _PARTS is not None:
+        from dlpprep.inspect.analysis import part_stats
+
+        stats.parts = part_stats(rows[:, 1:], k, _PARTS)
+    return RenderedLayer(k, png, solid, hashlib.sha256(png).hexdigest(), top, stats)
 
 
-def render_layers(setup: SliceSetup, jobs: int = 1, step: int = 8) -> Iterator[RenderedLayer]:
-    """Layers in order, rendered by ``jobs`` processes (1: in this process)."""
+def _image_view(wm: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
+    """A window mask as it sits in the (mirrored) image, and its top-left (row, col) there."""
+    pr = _WORKER.setup.printer
+    w, h = pr.resolution
+    r0, r1, c0, c1 = _WORKER.window
+    if pr.projector.mirror_x:
+        wm, c0 = wm[:, ::-1], w - c1
+    if pr.projector.mirror_y:
+        wm, r0 = wm[::-1], h - r1
+    return wm, (r0, c0)
+
+
+def _window_solid(state) -> np.ndarray:
+    """Layer k−1's solid on the window (window orientation) from its check state."""
+    r0, r1, c0, c1 = _WORKER.window
+    out = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+    if state is not None:
+        view, (ir0, ic0) = _image_view(out)
+        (a, b, c, d), crop = state
+        view[a - ir0 : b - ir0, c - ic0 : d - ic0] = crop
+    return out
+
+
+def _check_layer(k: int, image: np.ndarray, off: tuple[int, int]):
+    """Layer k's print-readiness statistics, as ``dlpprep inspect`` computes them from the
+    archive (same function, on the window of the image): islands need layer k−1, kept from
+    the previous call or rendered again at the start of a chunk."""
+    global _BELOW
+    from dlpprep.inspect.analysis import layer_stats
+
+    w, h = _WORKER.setup.printer.resolution
+    below = None
+    if k > 0:
+        if _BELOW is None or _BELOW[0] != k - 1:
+            view, o = _image_view(_WORKER.window_mask(k - 1))
+            _BELOW = (k - 1, layer_stats(view, None, offset=o, find_islands=False)[1])
+        below = _BELOW[1]
+    got: list = []
+    st, state = layer_stats(image, below, first=k == 0, offset=off, shape=(h, w), island_pixels=got)
+    if st.islands and isinstance(_WORKER, Slicer):
+        r0, r1, c0, c1 = _WORKER.window
+        pr = _WORKER.setup.printer.projector
+        rows, cols = got[0][0] - off[0], got[0][1] - off[1]  # image → window indices
+        rows = (r1 - r0 - 1 - rows) if pr.mirror_y else rows
+        cols = (c1 - c0 - 1 - cols) if pr.mirror_x else cols
+        cur = _window_solid(state)
+        prev = _window_solid(below)
+        sizes = [n for n, _ in st.islands]
+        st.classified = _classify(k, cur, prev, sizes, (rows, cols, got[0][2]))
+    _BELOW = (k, state)
+    return st
+
+
+def _classify(k: int, cur: np.ndarray, prev: np.ndarray, sizes: list[int], pixels) -> list:
+    """Classes of layer k's islands (dlpprep.islands) from the object's envelope.
+
+    Each island (its ``pixels``: window rows, cols, labels) is classified on a box around it
+    holding it alone: a whole component, so its size and first pixel are unchanged; the
+    distance band is local; an envelope piece that reaches layer k−1 within the box reaches it
+    in the window too, so only "overhang" (a new envelope piece) is unsure, and a layer with
+    one is classified again on the box of all its solid and envelope. The classes are the
+    whole window's (tests/test_checks.py compares them)."""
+    from dlpprep.islands import SPECK_PX, classify_layer
+
+    sl, s = _WORKER, _WORKER.setup
+    env = env_prev = None
+    if s.design is not None and max(sizes) >= SPECK_PX:  # a speck is a speck regardless
+        env = sl.object_inside(s.layer_z(k), sl.xs, sl.ys)
+        env_prev = sl.object_inside(s.layer_z(k - 1), sl.xs, sl.ys)
+    band = 2.0 * max(sl.px, sl.py, s.layer_mm)
+    pad = 2 + math.ceil(band / min(sl.px, sl.py))
+    rows, cols, ids = pixels
+    order = np.argsort(ids, kind="stable")
+    rows, cols, ids = rows[order], cols[order], ids[order]
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    found = []
+    for a, b in zip(starts, np.r_[starts[1:], ids.size], strict=True):
+        found += _classify_in(k, (rows[a:b], cols[a:b]), prev, env, env_prev, pad, band)
+    if all(i.kind != "overhang" for i in found):
+        return sorted(found, key=lambda i: (i.row, i.col))
+    # an envelope piece new within its box may reach solid below outside it: the window
+    masks = (cur, prev, env, env_prev)
+    rows = np.flatnonzero(np.logical_or.reduce([m.any(axis=1) for m in masks]))
+    cols = np.flatnonzero(np.logical_or.reduce([m.any(axis=0) for m in masks]))
+    r0, c0 = int(rows[0]), int(cols[0])
+    box = (slice(r0, int(rows[-1]) + 1), slice(c0, int(cols[-1]) + 1))
+    e, ep = env[box], env_prev[box]
+    near = _near_wall(s.layer_z(k), cur[box] & ~prev[box], e, ep, band, (r0, c0))
+    found = classify_layer(k, cur[box], prev[box], e, ep, near)
+    return [replace(i, row=i.row + r0, col=i.col + c0) for i in found]
+
+
+def _classify_in(k, pixels, prev, env, env_prev, pad: int, band: float) -> list:
+    """One island (its window rows, cols) classified on a box around it alone."""
+    from dlpprep.islands import classify_layer
+
+    rows, cols = pixels
+    h, w = prev.shape
+    r0, c0 = max(0, int(rows.min()) - pad), max(0, int(cols.min()) - pad)
+    r1, c1 = min(h, int(rows.max()) + pad + 1), min(w, int(cols.max()) + pad + 1)
+    box = (slice(r0, r1), slice(c0, c1))
+    only = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+    only[rows - r0, cols - c0] = True
+    if env is None:
+        found = classify_layer(k, only, prev[box])
+    else:
+        e, ep = env[box], env_prev[box]
+        near = _near_wall(_WORKER.setup.layer_z(k), only, e, ep, band, (r0, c0))
+        found = classify_layer(k, only, prev[box], e, ep, near)
+    return [replace(i, row=i.row + r0, col=i.col + c0) for i in found]
+
+
+def _near_wall(z: float, new: np.ndarray, env, env_prev, band: float, origin=(0, 0)) -> np.ndarray:
+    """Pixels within ``band`` mm of the object's surface, where an island can be (its pixels
+    all lie over void of the layer below: ``new``). An implicit object: its distance at those
+    pixels alone. A mesh (no cheap distance): within ``band`` of its section's edge in-plane,
+    or where its section changes from the layer below (a surface crossing the layer)."""
+    sl, s = _WORKER, _WORKER.setup
+    near = np.zeros(new.shape, dtype=bool)
+    if hasattr(s.shape, "points_sdf"):
+        idx = np.flatnonzero(new)
+        i, j = np.divmod(idx, new.shape[1])
+        d = s.shape.points_sdf(s.placement, z, sl.xs[j + origin[1]], sl.ys[i + origin[0]])
+        near.ravel()[idx] = np.abs(d) <= band
+        return near
+    from dlpprep.slicer import sign_band
+
+    edge = sign_band(env)
+    for _ in range(max(1, round(band / min(sl.px, sl.py))) - 1):
+        edge = sign_band(edge) | edge
+    return edge | (env ^ env_prev)
+
+
+def render_layers(
+    setup: SliceSetup, jobs: int = 1, step: int = 8, check: bool = False, parts: Any = None
+) -> Iterator[RenderedLayer]:
+    """Layers in order, rendered by ``jobs`` processes (1: in this process); with ``check``,
+    each carries its print-readiness statistics (and, with ``parts``, a plate's parts')."""
     n = setup.layer_count
     if hasattr(setup, "prepare"):  # a plate's sequential pass (prune, islands) before forking
         setup.prepare()
     if jobs <= 1 or n < 4:
-        _init_worker(setup, step)
+        _init_worker(setup, step, check, parts)
         for k in range(n):
             yield _render(k)
         return
@@ -297,10 +472,10 @@ def render_layers(setup: SliceSetup, jobs: int = 1, step: int = 8) -> Iterator[R
     with contextlib.ExitStack() as stack:  # leaving it (done, error, signal) ends the workers
         with signals_blocked():  # workers start with signals held, then ignore SIGINT
             pool = stack.enter_context(
-                ctx.Pool(jobs, initializer=_init_pool_worker, initargs=(setup, step))
+                ctx.Pool(jobs, initializer=_init_pool_worker, initargs=(setup, step, check, parts))
             )
         chunk = max(1, min(8, n // (jobs * 8)))
-        if setup.skin_mm > 0:  # consecutive layers share their neighbours' distance transforms
+        if setup.skin_mm > 0 or check:  # consecutive layers share their neighbours' work
             chunk = max(chunk, min(32, n // (jobs * 4)))
         yield from pool.imap(_render, range(n), chunksize=chunk)
 
@@ -337,14 +512,18 @@ class BuildResult:
     volume_mm3: float
     print_time_s: float
     records: list[LayerRecord]
+    stats: list[Any] | None = None  # per-layer check statistics when built with checks
 
 
 def build(
     job: ResolvedJob,
     jobs: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    check: bool = False,
 ) -> BuildResult:
-    """Render every layer and write the archive atomically; returns what was written."""
+    """Render every layer and write the archive atomically; returns what was written. With
+    ``check`` the workers also compute each layer's print-readiness statistics
+    (:attr:`BuildResult.stats`, for :mod:`dlpprep.inspect.checks`)."""
     t0 = time.perf_counter()
     setup, pr = job.setup, job.printer
     n = setup.layer_count
@@ -363,13 +542,22 @@ def build(
     px, py = pr.pixel_pitch_mm
     voxel = px * py * setup.layer_mm
     records: list[LayerRecord] = []
+    stats: list[Any] = []
     height_map: np.ndarray | None = None
     check_frame(pr.resolution, "--jobs", processes=min(jobs, max(1, n)))  # before allocating
     writer = WRITERS[job.format](job.output, meta)
-    layers = render_layers(setup, jobs, step)
     try:
+        parts = None
+        if check and hasattr(setup, "parts"):  # a plate: its parts apart from pad and pillars
+            from dlpprep.inspect.parts import PartsMask
+
+            doc = {**meta.info, "printer": pr.model_dump(mode="json")}
+            parts = PartsMask.from_doc(doc, setup.layer_mm)
+        layers = render_layers(setup, jobs, step, check, parts)
         for r in compensated(job, layers):
             writer.add_layer(r.index, r.png)
+            if check:
+                stats.append(r.stats)
             records.append(
                 LayerRecord(
                     r.index, setup.layer_z(r.index), job.plan.time_s(r.index), r.solid_px, r.sha256
@@ -402,5 +590,12 @@ def build(
         layers.close()
     size = path.stat().st_size if path.is_file() else sum(f.stat().st_size for f in path.iterdir())
     return BuildResult(
-        path, n, size, time.perf_counter() - t0, volume, totals.print_time_s, records
+        path,
+        n,
+        size,
+        time.perf_counter() - t0,
+        volume,
+        totals.print_time_s,
+        records,
+        stats if check else None,
     )

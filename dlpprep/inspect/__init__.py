@@ -9,19 +9,29 @@ and, when no profile is named, the printer's irradiance and the resin id.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
 
-from dlpprep.inspect.analysis import Analysis, Island, analyse_layers, collect_issues
+from dlpprep.inspect.analysis import (
+    Analysis,
+    Island,
+    LayerStats,
+    analysis_from_stats,
+    collect_issues,
+)
 from dlpprep.inspect.curing import check_exposure
-from dlpprep.inspect.features import measure
+from dlpprep.inspect.features import measure_sampled
+from dlpprep.inspect.parallel import analyse_layers
+from dlpprep.inspect.parts import PartsMask
 from dlpprep.inspect.readers import Archive, open_archive
 from dlpprep.profiles import PrinterProfile, ResinProfile
 
 __all__ = ["Analysis", "Archive", "Island", "inspect_archive", "open_archive"]
 
 DEFAULT_WINDOW_MM = 1.0
+# below this measured porosity (and without a designed pore) a part is solid: its few void
+# pixels are the envelope's facets, not pores, and get no pore size
+POROUS_AT_LEAST = 0.05
 
 
 def inspect_archive(
@@ -34,37 +44,27 @@ def inspect_archive(
     features: bool = True,
     feature_band: bool = False,
     progress: Callable[[str, int, int], None] | None = None,
+    jobs: int | None = None,
+    stats: list[LayerStats] | None = None,
 ) -> Analysis:
     """Everything ``dlpprep inspect`` reports, as an :class:`Analysis`.
 
-    ``feature_band`` measures feature sizes on a mid-height band of the stack (a periodic
-    lattice repeats, and it keeps post-build checks quick) instead of the whole stack.
+    Feature sizes are measured on sampled sections (:func:`~dlpprep.inspect.features.
+    measure_sampled`): three bands of the stack, or one mid-height band with
+    ``feature_band`` (the post-build check). ``stats``: per-layer statistics already computed
+    by the renderer (``dlpprep build``), so only the feature bands are read back.
     """
     archive = path if isinstance(path, Archive) else open_archive(path)
     n = archive.layer_count
     step = (lambda what: lambda done: progress(what, done, n)) if progress else (lambda what: None)
-    res = analyse_layers(archive, threshold, min_support_px, step("layers"))
+    if stats is None:
+        res = analyse_layers(archive, threshold, min_support_px, step("layers"), jobs)
+    else:
+        mask = PartsMask.from_doc(archive.dlpprep, archive.layer_height_mm)
+        res = analysis_from_stats(archive, threshold, stats, mask if stats[0].parts else None)
     res.designed = _designed(archive)
     if features and res.bbox is not None:
-        sizes = [v for k, v in res.designed.items() if k in ("strut_um", "pore_um")]
-        window = 0.6 * max(sizes) / 1000.0 if sizes else DEFAULT_WINDOW_MM
-        window = max(window, 3 * max(archive.pixel_pitch_um) / 1000.0)
-        lo, hi = 0, n
-        if feature_band:  # a band of the stack, two windows plus one cell tall, mid-height
-            cell = res.designed.get("cell_size_mm", 2 * window)
-            half = math.ceil((2 * window + cell) / archive.layer_height_mm / 2)
-            lo, hi = max(0, n // 2 - half), min(n, n // 2 + half + 1)
-        res.features = measure(
-            archive.iter_layers(lo, hi),
-            res.bbox,
-            res.hulls,
-            archive.pixel_pitch_um,
-            archive.layer_height_mm,
-            threshold,
-            window,
-            step("features"),
-            first_layer=lo,
-        )
+        res.features = _feature_sizes(res, archive, threshold, feature_band)
     if resin is None:
         resin = _resin_from_json(archive)
     if irradiance_mw_dm2 is None:
@@ -83,6 +83,42 @@ def inspect_archive(
         )
     res.issues = collect_issues(res)
     return res
+
+
+def _feature_sizes(res: Analysis, archive: Archive, threshold: int, band: bool):
+    """Realised strut (and, in a porous part, pore) sizes on sampled sections; on a plate, of
+    its first part alone (pad and pillars left out, :mod:`dlpprep.inspect.parts`)."""
+    sizes = [v for k, v in res.designed.items() if k in ("strut_um", "pore_um")]
+    window = 0.6 * max(sizes) / 1000.0 if sizes else DEFAULT_WINDOW_MM
+    window = max(window, 3 * max(archive.pixel_pitch_um) / 1000.0)
+    read, bbox, hulls, solid = archive.iter_layers, res.bbox, res.hulls, res.solid_px
+    porosity = res.porosity
+    if res.parts is not None:
+        pa = res.parts
+        if pa.first_bbox is None:
+            return None
+        bbox, hulls, porosity = pa.first_bbox, pa.first_hulls, pa.porosity
+        solid = [st.coverage if st else 0.0 for st in pa.first_layers]
+
+        def read(lo, hi):
+            return pa.mask.masked_layers(archive.iter_layers(lo, hi), 0, lo)
+
+    nz = [k for k, s in enumerate(solid) if s > 0]
+    porous = "pore_um" in res.designed or (porosity or 0.0) >= POROUS_AT_LEAST
+    return measure_sampled(
+        read,
+        archive.layer_count,
+        bbox,
+        hulls,
+        archive.pixel_pitch_um,
+        archive.layer_height_mm,
+        threshold,
+        window,
+        cell_mm=res.designed.get("cell_size_mm"),
+        bands=(0.5,) if band else (0.25, 0.5, 0.75),
+        pores=porous,
+        solid_layers=(nz[0], nz[-1] + 1),
+    )
 
 
 def _designed(archive: Archive) -> dict[str, float]:

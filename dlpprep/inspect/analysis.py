@@ -18,7 +18,6 @@ Definitions (docs/inspect.md):
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +47,82 @@ class Island:
 
 
 @dataclass
+class PartsAnalysis:
+    """A plate's parts measured apart from the pad and the pillars (:mod:`.parts`): each part's
+    own envelope (3-D hull of its solid), so the gaps between parts are no envelope either."""
+
+    mask: Any  # dlpprep.inspect.parts.PartsMask
+    solid_px: list[float]  # per layer, all parts
+    envelope_px: list[float]
+    first_bbox: tuple[int, int, int, int] | None  # part 0's solid box (its feature sizes)
+    first_hulls: list[np.ndarray]
+    first_layers: list[LayerStats | None]
+
+    @property
+    def porosity(self) -> float | None:
+        env = sum(self.envelope_px)
+        return None if env <= 0 else 1.0 - sum(self.solid_px) / env
+
+    def to_dict(self, voxel_mm3: float) -> dict[str, Any]:
+        por = self.porosity
+        return {
+            "names": [p.name for p in self.mask.parts],
+            "porosity": None if por is None else round(por, 5),
+            "solid_volume_mm3": round(sum(self.solid_px) * voxel_mm3, 4),
+            "envelope_volume_mm3": round(sum(self.envelope_px) * voxel_mm3, 4),
+            "excluded": f"{self.mask.pad_layers} pad layers; "
+            f"{sum(len(p.pillars) for p in self.mask.parts)} support pillars' footprints",
+        }
+
+
+def parts_analysis(mask: Any, stats: list[LayerStats]) -> PartsAnalysis:
+    """Stitch the per-layer part statistics into each part's envelope and the parts' porosity."""
+    n = len(stats)
+    solid, env = [0.0] * n, [0.0] * n
+    first_hulls: list[np.ndarray] = []
+    first_bbox, first_layers = None, []
+    for i in range(len(mask.parts)):
+        per = [st.parts[i] if st.parts else None for st in stats]
+        hulls = [p.hull if p is not None else np.zeros((0, 2)) for p in per]
+        sections = geometry.hull3d_sections(hulls)
+        for k, p in enumerate(per):
+            if p is not None:
+                solid[k] += p.coverage
+                env[k] += max(sections[k][0], p.coverage)
+        if i == 0:
+            first_hulls, first_layers = [v for _, v in sections], per
+            boxes = [p.box for p in per if p is not None and p.box is not None]
+            if boxes:
+                first_bbox = (
+                    min(b[0] for b in boxes),
+                    max(b[1] for b in boxes),
+                    min(b[2] for b in boxes),
+                    max(b[3] for b in boxes),
+                )
+    return PartsAnalysis(mask, solid, env, first_bbox, first_hulls, first_layers)
+
+
+def part_stats(img: np.ndarray, k: int, mask: Any, threshold: int = 128) -> list:
+    """Layer k's statistics of each part of a plate alone (None where it has no layer k)."""
+    out: list[LayerStats | None] = []
+    for i, p in enumerate(mask.parts):
+        crop = mask.part_crop(img, k, i)
+        if crop is None:
+            out.append(None)
+            continue
+        st, _ = layer_stats(
+            crop,
+            None,
+            threshold,
+            offset=(p.rect[0], p.rect[2]),
+            shape=img.shape,
+            find_islands=False,
+        )
+        out.append(st)
+    return out
+
+
+@dataclass
 class Analysis:
     archive: Archive
     threshold: int
@@ -61,6 +136,7 @@ class Analysis:
     montage_layers: list[int] = field(default_factory=list)  # evenly spaced, for previews
     features: FeatureSizes | None = None
     exposure: ExposureCheck | None = None
+    parts: PartsAnalysis | None = None  # a plate's parts apart from pad and supports
     designed: dict[str, float] = field(default_factory=dict)
     issues: list[str] = field(default_factory=list)
 
@@ -152,6 +228,7 @@ class Analysis:
             "over_height": bool(
                 a.machine_z_mm is not None and self.height_mm > a.machine_z_mm + 1e-9
             ),
+            "parts": self.parts.to_dict(self.voxel_mm3) if self.parts else None,
             "features": self.features.to_dict() if self.features else None,
             "designed": self.designed or None,
             "exposure_check": self.exposure.to_dict() if self.exposure else None,
@@ -160,60 +237,101 @@ class Analysis:
         }
 
 
-def analyse_layers(
-    archive: Archive,
+@dataclass
+class LayerStats:
+    """What one layer adds to the analysis, computed where its mask is (a reader's or a
+    renderer's worker process): image pixel coordinates, small to send between processes."""
+
+    shape: tuple[int, int]  # (rows, cols) of the image the mask came from
+    coverage: float  # grey coverage, value/255 summed (exact for binary and grey layers)
+    box: tuple[int, int, int, int] | None  # solid bounding box (row0, row1, col0, col1)
+    hull: np.ndarray  # convex hull vertices (x, y) of the solid pixel squares
+    islands: list[tuple[int, tuple[float, float]]]  # (pixels, centroid (x, y))
+    classified: list[Any] = field(default_factory=list)  # dlpprep.islands.Island, if known
+    parts: list[LayerStats | None] | None = None  # a plate's parts alone (inspect.parts)
+
+
+Below = tuple[tuple[int, int, int, int], np.ndarray] | None  # (box, solid crop) of layer k−1
+
+
+def layer_stats(
+    img: np.ndarray,
+    below: Below,
     threshold: int = 128,
     min_support_px: int = 1,
-    progress: Callable[[int], None] | None = None,
+    *,
+    first: bool = False,
+    offset: tuple[int, int] = (0, 0),
+    shape: tuple[int, int] | None = None,
+    find_islands: bool = True,
+    island_pixels: list | None = None,
+) -> tuple[LayerStats, Below]:
+    """Layer statistics of ``img`` (a crop of the image at ``offset`` = (row, col), or the
+    whole image) and the state the next layer needs. ``below`` is what this function returned
+    for the layer underneath (None: that layer was empty); layer 0 (``first``) has no islands.
+    ``island_pixels``, if given, receives the islands' (rows, cols, labels) in image pixels.
+    """
+    shape = shape or img.shape
+    box, crop = _solid_window(img, threshold)
+    if box is None:
+        cov = float(img.sum(dtype=np.uint64)) / 255.0
+        return LayerStats(shape, cov, None, np.zeros((0, 2)), []), None
+    box = (box[0] + offset[0], box[1] + offset[0], box[2] + offset[1], box[3] + offset[1])
+    solid = crop[0]
+    _, verts = geometry.hull(solid)
+    hull = verts + np.array([box[2], box[0]], dtype=float)
+    found: list[tuple[int, tuple[float, float]]] = []
+    if not first and find_islands:
+        sup = np.zeros_like(solid)
+        if below is not None:
+            (pr0, pr1, pc0, pc1), prev = below
+            r0, r1 = max(pr0, box[0]), min(pr1, box[1])
+            c0, c1 = max(pc0, box[2]), min(pc1, box[3])
+            if r1 > r0 and c1 > c0:
+                sup[r0 - box[0] : r1 - box[0], c0 - box[2] : c1 - box[2]] = prev[
+                    r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0
+                ]
+        got: list = []
+        for pixels, (cx, cy) in geometry.islands(solid, sup, min_support_px, got):
+            found.append((pixels, (cx + box[2], cy + box[0])))
+        if island_pixels is not None and got:  # (rows, cols, label) in image pixels
+            r, c = np.divmod(got[0][0], solid.shape[1])
+            island_pixels.append((r + box[0], c + box[2], got[0][1]))
+    return LayerStats(shape, crop[1], box, hull, found), (box, solid)
+
+
+def analysis_from_stats(
+    archive: Archive, threshold: int, stats: list[LayerStats], parts_mask: Any = None
 ) -> Analysis:
-    """One pass over the layers: areas, envelopes, islands, empty and border layers, montage."""
+    """Stitch per-layer statistics (in layer order) into the stack's :class:`Analysis` (and,
+    with ``parts_mask``, the plate's parts apart from pad and supports)."""
     res = Analysis(archive, threshold)
     n = archive.layer_count
     w, h = archive.resolution_px
     res.montage_layers = np.unique(
         np.linspace(0, n - 1, min(n, MONTAGE_LAYERS)).round().astype(int)
     ).tolist()
-    below: tuple[tuple[int, int, int, int], np.ndarray] | None = None  # (box, solid crop)
     bb = [h, 0, w, 0]
-    for k, img in enumerate(archive.iter_layers()):
-        if img.shape != (h, w):
-            raise_shape(archive, k, img.shape)
-        box, crop = _solid_window(img, threshold)
+    for k, st in enumerate(stats):
+        if st.shape != (h, w):
+            raise_shape(archive, k, st.shape)
+        res.solid_px.append(st.coverage)
+        res.hulls.append(st.hull)
+        box = st.box
         if box is None:
             res.empty_layers.append(k)
-            res.solid_px.append(float(img.sum(dtype=np.uint64)) / 255.0)
-            res.hulls.append(np.zeros((0, 2)))
-            below = None
-            if progress:
-                progress(k + 1)
             continue
-        res.solid_px.append(crop[1])
-        solid = crop[0]
         bb = [min(bb[0], box[0]), max(bb[1], box[1]), min(bb[2], box[2]), max(bb[3], box[3])]
         if box[0] == 0 or box[1] == h or box[2] == 0 or box[3] == w:
             res.border_layers.append(k)
-        _, verts = geometry.hull(solid)
-        res.hulls.append(verts + np.array([box[2], box[0]], dtype=float))
-        if k > 0:
-            sup = np.zeros_like(solid)
-            if below is not None:
-                (pr0, pr1, pc0, pc1), prev = below
-                r0, r1 = max(pr0, box[0]), min(pr1, box[1])
-                c0, c1 = max(pc0, box[2]), min(pc1, box[3])
-                if r1 > r0 and c1 > c0:
-                    sup[r0 - box[0] : r1 - box[0], c0 - box[2] : c1 - box[2]] = prev[
-                        r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0
-                    ]
-            for pixels, (cx, cy) in geometry.islands(solid, sup, min_support_px):
-                res.islands.append(Island(k, pixels, (cx + box[2], cy + box[0])))
-        below = (box, solid)
-        if progress:
-            progress(k + 1)
+        res.islands += [Island(k, px, c) for px, c in st.islands]
     if bb[1] > bb[0]:
         res.bbox = (bb[0], bb[1], bb[2], bb[3])
     sections = geometry.hull3d_sections(res.hulls)
     res.hulls = [v for _, v in sections]
     res.envelope_px = [max(a, s) for (a, _), s in zip(sections, res.solid_px, strict=True)]
+    if parts_mask is not None:
+        res.parts = parts_analysis(parts_mask, stats)
     return res
 
 
