@@ -158,14 +158,28 @@ def test_solid_cylinder_gets_no_pore_warning(tmp_path):
     assert not any("pore" in i for i in res.issues)
 
 
-def test_build_checks_by_default_and_no_check_skips(tmp_path):
+def test_build_checks_by_default_and_no_check_skips(tmp_path, write_job):
+    """The paper's 45° cube standing on its edge (no pad, no supports): the default build says
+    what is wrong with it; --no-check says nothing."""
+    job = write_job(
+        {
+            "name": "c45",
+            "printer": "envisiontec-perfactory-p3-mini-multilens",
+            "resin": "ppf-def",
+            "object": {"box": {"size_mm": [10, 10, 10]}},
+            "scaffold": {"type": "gyroid", "pore_um": 1400, "strut_um": 400},
+            "orientation": 45,
+            "layer_um": 50,
+            "exposure": {"layer_s": 30, "burn_in": {"layers": 3, "s": 60}},
+        }
+    )
     out = tmp_path / "c45.zip"
-    r = run_cli("build", EXAMPLES / "walker2017-porous-cube-45.yaml", "-o", out, "-q")
+    r = run_cli("build", job, "-o", out, "-q")
     assert r.returncode == 0, r.stderr
     said = " ".join(r.stderr.split())
-    assert "checked 283 layers" in said and "empty layer(s): 0–3" in said
+    assert "checked 283 layers" in said and "empty layer(s): 1–4" in said
     assert "65 island(s)" in said and "boundary-stub" in said
-    r = run_cli("build", EXAMPLES / "walker2017-porous-cube-45.yaml", "-o", out, "-q", "--no-check")
+    r = run_cli("build", job, "-o", out, "-q", "--no-check")
     assert r.returncode == 0 and "checked" not in r.stderr and "island" not in r.stderr
 
 
@@ -203,9 +217,10 @@ def test_plate_parts_are_measured_apart_from_pad_and_supports(tmp_path, write_jo
     assert parts["names"] == ["cube #1", "cube #2"]
     assert abs(parts["porosity"] - 0.8825) < 0.01
     # the renderer's own count of part pixels (supports and pad apart), from dlpprep.json:
-    # clearing the pillars' footprints takes a little of the part near each contact
+    # clearing the pillars' footprints takes a little of the part near each contact (more since
+    # every strut stub gets a pillar of its own: 5.7 % on this plate)
     rendered = res.archive.dlpprep["plate"]["volumes_mm3"]["part_mm3"]
-    assert 0.95 * rendered <= parts["solid_volume_mm3"] <= rendered + 1e-6
+    assert 0.9 * rendered <= parts["solid_volume_mm3"] <= rendered + 1e-6
     assert res.solid_volume_mm3 > 1.2 * parts["solid_volume_mm3"]  # pad and pillars
     assert 0.9 * 400 <= res.features.strut_um <= 1.15 * 400
     assert 0.9 * 1400 <= res.features.pore_um <= 1.15 * 1400

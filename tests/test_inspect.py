@@ -70,7 +70,7 @@ def test_floating_part_is_an_island_on_its_first_layer(tmp_path, fmt, suffix):
     assert isl.centroid_px == pytest.approx((55.5, 60.5), abs=0.01)
     assert isl.pixels == np.count_nonzero(_box_and_floating_blob()[6][45:, 45:])
     assert res.empty_layers == [] and res.border_layers == []
-    assert any("island" in s and "layer 6" in s for s in res.issues)
+    assert any("island" in s and "layer 7" in s for s in res.issues)  # index 6 is 7.png
 
 
 def test_inspect_cli_json_keys_and_island(tmp_path):

@@ -361,7 +361,7 @@ def raise_shape(archive: Archive, k: int, shape: tuple[int, ...]) -> None:
 
     w, h = archive.resolution_px
     raise ArchiveError(
-        f"layer {k} ({archive.layer_names[k]}) is {shape[1]} × {shape[0]} px, "
+        f"layer {k + 1} ({archive.layer_names[k]}) is {shape[1]} × {shape[0]} px, "
         f"the first layer {w} × {h}"
     )
 
@@ -374,15 +374,17 @@ def collect_issues(res: Analysis) -> list[str]:
         first = res.islands[0]
         out.append(
             f"{len(res.islands)} island(s) on {len(layers)} layer(s), first on layer "
-            f"{first.layer} ({first.pixels} px at x={first.centroid_px[0]:.0f}, "
+            f"{first.layer + 1} ({first.pixels} px at x={first.centroid_px[0]:.0f}, "
             f"y={first.centroid_px[1]:.0f} px): they rest on nothing and will print loose"
         )
     if res.empty_layers:
-        out.append(f"{len(res.empty_layers)} empty layer(s): {_ranges(res.empty_layers)}")
+        out.append(
+            f"{len(res.empty_layers)} empty layer(s): {_ranges([k + 1 for k in res.empty_layers])}"
+        )
     if res.border_layers:
         out.append(
             f"solid touches the image border on {len(res.border_layers)} layer(s) "
-            f"({_ranges(res.border_layers)}): the part may be cut off"
+            f"({_ranges([k + 1 for k in res.border_layers])}): the part may be cut off"
         )
     if a.machine_z_mm is not None and res.height_mm > a.machine_z_mm + 1e-9:
         out.append(
@@ -403,7 +405,7 @@ def collect_issues(res: Analysis) -> list[str]:
 
 
 def _ranges(ks: list[int], limit: int = 6) -> str:
-    """[1, 2, 3, 7] → '1–3, 7'."""
+    """[1, 2, 3, 7] → '1–3, 7' (callers pass 1-based layer numbers, as the archive's files)."""
     parts: list[str] = []
     start = prev = ks[0]
     for k in ks[1:] + [None]:

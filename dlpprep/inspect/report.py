@@ -60,7 +60,7 @@ def montage_png(res: Analysis) -> bytes:
         ax.imshow(img, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
         island = any(i.layer == k for i in res.islands)
         ax.set_title(
-            f"layer {k}  z {(k + 0.5) * h:.2f} mm" + ("  (island)" if island else ""),
+            f"layer {k + 1}  z {(k + 0.5) * h:.2f} mm" + ("  (island)" if island else ""),
             fontsize=9,
             color="#b00" if island else "black",
         )
@@ -225,7 +225,7 @@ def report_html(res: Analysis) -> str:
     isl = ""
     if res.islands:
         items = "".join(
-            f"<tr><td>{i.layer}</td><td>{i.pixels}</td><td>{i.centroid_px[0]:.1f}, "
+            f"<tr><td>{i.layer + 1}</td><td>{i.pixels}</td><td>{i.centroid_px[0]:.1f}, "
             f"{i.centroid_px[1]:.1f}</td></tr>"
             for i in res.islands[:50]
         )
