@@ -1,7 +1,8 @@
 """Fast, valid 8-bit greyscale PNG encoding for layer masks.
 
 Layer masks are mostly long runs of 0 and 255, so PNG filter 0 (none) with deflate level 1
-compresses them as well as Pillow's adaptive filters at a fraction of the time (DESIGN.md §7).
+compresses them as well as Pillow's adaptive filters at a fraction of the time
+(docs/performance.md).
 Deflate comes from ISA-L (``isal``, zlib-compatible streams) when installed, else the standard
 library's zlib. The output is a plain PNG (IHDR colour type 0, bit depth 8, one IDAT, IEND)
 that Pillow, PrusaSlicer and ChiTuBox read.

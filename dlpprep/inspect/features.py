@@ -2,14 +2,14 @@
 
 The exact 3-D Euclidean distance from a voxel to the nearest voxel of the other phase is
 ``min over |Δ| ≤ R of √((Δ·h)² + d₂(k+Δ)²)`` where d₂ is the in-plane distance transform of layer
-k+Δ (scipy.ndimage, anisotropic pixels), exact whenever the true distance is ≤ R·h (DESIGN.md §2).
+k+Δ (scipy.ndimage, anisotropic pixels), exact whenever the true distance is ≤ R·h.
 So only 2R+1 layers are held. The largest inscribed sphere of the solid is the realised strut
 size, of the void inside the envelope the realised pore size. A voxel's distance is measured to
 the nearest *centre* of the other phase, half a pixel beyond the surface, so the diameter is
 ``2·r − p`` (p the in-plane pixel pitch); accuracy about ±1 pixel.
 
-For a gyroid the largest inscribed sphere reads 0–6 % under the paper's [111] chord
-(DESIGN.md §2), which is what ``design.strut_um`` / ``pore_um`` hold.
+For a gyroid the largest inscribed sphere reads 0–6.8 % under the paper's [111] chord
+(docs/design-math.md, pore definitions), which is what ``design.strut_um`` / ``pore_um`` hold.
 """
 
 from __future__ import annotations
