@@ -8,8 +8,8 @@ size, of the void inside the envelope the realised pore size. A voxel's distance
 the nearest *centre* of the other phase, half a pixel beyond the surface, so the diameter is
 ``2·r − p`` (p the in-plane pixel pitch); accuracy about ±1 pixel.
 
-For a gyroid the largest inscribed sphere reads 0–6.8 % under the paper's [111] chord
-(docs/design-math.md, pore definitions), which is what ``design.strut_um`` / ``pore_um`` hold.
+For a gyroid the largest inscribed pore sphere is 0.94–1.07 times the paper's [111] chord
+(measured, dlpprep/design/lattices/gyroid.py; docs/design-math.md), which is what ``design.strut_um`` / ``pore_um`` hold.
 """
 
 from __future__ import annotations
