@@ -9,7 +9,8 @@ the nearest *centre* of the other phase, half a pixel beyond the surface, so the
 ``2·r − p`` (p the in-plane pixel pitch); accuracy about ±1 pixel.
 
 For a gyroid the largest inscribed pore sphere is 0.94–1.07 times the paper's [111] chord
-(measured, dlpprep/design/lattices/gyroid.py; docs/design-math.md), which is what ``design.strut_um`` / ``pore_um`` hold.
+(measured, dlpprep/design/lattices/gyroid.py; docs/design-math.md), which is what
+``design.strut_um`` / ``pore_um`` hold.
 """
 
 from __future__ import annotations
