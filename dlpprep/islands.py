@@ -70,6 +70,137 @@ def prune_layer(cur: np.ndarray, kept_prev: np.ndarray | None) -> np.ndarray:
     return cur & ~drop[labels]
 
 
+class LayerComponents:
+    """The 8-connected components of one layer, labelled once (on the layer's bounding box)
+    and shared by the support planning, pruning and island classification of that layer.
+
+    A component is *held* once any of its pixels lies over solid passed to :meth:`hold`.
+    Pixels of components not yet held all lie in ``cur & ~below`` (the layer's new growth,
+    a small part of it), so their sizes, boxes and pixels come from that sparse set, never
+    from a pass over every label."""
+
+    def __init__(self, cur: np.ndarray, below: np.ndarray | None):
+        self.shape = cur.shape
+        rows, cols = np.flatnonzero(cur.any(1)), np.flatnonzero(cur.any(0))
+        if len(rows):
+            self.box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+        else:
+            self.box = np.s_[0:0, 0:0]
+        self.cur = cur[self.box]
+        if self.cur.size:
+            self.labels, self.count = _ndimage().label(self.cur, structure=EIGHT)
+        else:
+            self.labels, self.count = np.zeros(self.cur.shape, dtype=np.int32), 0
+        self.held = np.zeros(self.count + 1, dtype=bool)
+        self.held[0] = True
+        self._free: tuple[np.ndarray, np.ndarray] | None = None
+        if below is None:  # the first layer stands on the platform
+            self.held[:] = True
+        else:
+            self.hold(below)
+            new = self.cur & ~below[self.box]
+            idx = np.flatnonzero(new)
+            lab = self.labels.ravel()[idx]
+            keep = ~self.held[lab]
+            self._free = (idx[keep], lab[keep])  # raster order (ascending idx)
+
+    @property
+    def origin(self) -> tuple[int, int]:
+        """(row, col) of the labelled box in the layer."""
+        return self.box[0].start, self.box[1].start
+
+    def hold(self, below: np.ndarray) -> None:
+        """Mark the components with a pixel over ``below`` (a mask of the layer's shape)."""
+        self.held[self.labels[self.cur & below[self.box]]] = True
+
+    def drop_free(self) -> None:
+        """The free components were removed from the layer (pruned): none is left free."""
+        self.held[:] = True
+
+    def free(self) -> tuple[np.ndarray, np.ndarray]:
+        """(box-flat pixel indices, labels) of every pixel of a component not held, ascending."""
+        if self._free is None:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32)
+        idx, lab = self._free
+        keep = ~self.held[lab]
+        return idx[keep], lab[keep]
+
+    def free_ids(self) -> np.ndarray:
+        """Ids of the components not held, ascending."""
+        return np.unique(self.free()[1])
+
+    def sizes(self) -> np.ndarray:
+        """Pixels per label (0 for held components and the background)."""
+        return np.bincount(self.free()[1], minlength=self.count + 1)
+
+    def boxes(self, ids: np.ndarray) -> list[tuple[slice, slice]]:
+        """Bounding slices (in the labelled box) of the free components ``ids``."""
+        idx, lab = self.free()
+        w = max(1, self.labels.shape[1])
+        r, c = idx // w, idx % w
+        n = self.count + 1
+        r0, c0 = np.full(n, np.iinfo(np.int64).max), np.full(n, np.iinfo(np.int64).max)
+        r1, c1 = np.full(n, -1), np.full(n, -1)
+        np.minimum.at(r0, lab, r)
+        np.minimum.at(c0, lab, c)
+        np.maximum.at(r1, lab, r)
+        np.maximum.at(c1, lab, c)
+        return [np.s_[r0[j] : r1[j] + 1, c0[j] : c1[j] + 1] for j in ids]
+
+    def free_mask_flat(self) -> np.ndarray:
+        """Layer-flat indices (row-major on the whole layer, ascending) of the free pixels."""
+        idx = self.free()[0]
+        w = max(1, self.labels.shape[1])
+        r0, c0 = self.origin
+        return ((idx // w + r0) * self.shape[1] + (idx % w + c0)).astype(np.int64)
+
+    def islands(
+        self,
+        k: int,
+        prev: np.ndarray,
+        envelope: np.ndarray | None = None,
+        envelope_prev: np.ndarray | None = None,
+        near_wall: np.ndarray | Callable[[], np.ndarray] | None = None,
+        part: str | None = None,
+    ) -> list[Island]:
+        """The components still free, classified as :func:`classify_layer` does (``prev``:
+        what lies under the layer, used for the envelope classes)."""
+        idx, lab = self.free()
+        if not len(idx):
+            return []
+        order = np.argsort(lab, kind="stable")  # by label, raster order inside each
+        idx, lab = idx[order], lab[order]
+        _, first, sizes = np.unique(lab, return_index=True, return_counts=True)
+        w = max(1, self.labels.shape[1])
+        r0, c0 = self.origin
+        new_env = None
+        if envelope is not None:
+            below = prev if envelope_prev is None else (prev | envelope_prev)
+            elab, eids = unsupported(envelope, below)
+            lut = np.zeros(elab.max() + 1, dtype=bool)
+            lut[eids] = True
+            new_env = lut[elab][self.box].ravel()
+        near = None
+        out = []
+        for f, size in zip(first, sizes, strict=True):
+            pix = idx[f : f + size]
+            if size < SPECK_PX:
+                kind = "speck"
+            elif new_env is None:
+                kind = "island"
+            elif new_env[pix].any():
+                kind = "overhang"
+            elif near_wall is not None:
+                if near is None:
+                    near = _resolved(near_wall)[self.box].ravel()
+                kind = "boundary-stub" if near[pix].any() else "interior"
+            else:
+                kind = "interior"
+            r, c = divmod(int(pix[0]), w)
+            out.append(Island(k, int(size), kind, r + r0, c + c0, part))
+        return out
+
+
 def classify_layer(
     k: int,
     cur: np.ndarray,

@@ -29,10 +29,8 @@ from dlpprep.exposure import ExposurePlan
 from dlpprep.islands import (
     SPECK_PX,
     Island,
-    classify_layer,
-    prune_layer,
+    LayerComponents,
     summary_lines,
-    unsupported,
 )
 from dlpprep.packing import Footprint, pack
 from dlpprep.placement import Placement, orientation_matrix, place
@@ -179,28 +177,34 @@ class PlateSetup:
             lay = sl.part_layers(i, k, envelope=True)
             solid = lay["solid"] >= 128
             ref = kept_prev if p.mode == "prune" else prev
+            comps = LayerComponents(solid, ref)  # labelled once, for tips, prune and islands
             if p.supports is not None and ref is not None and covered is not None:
-                tips = self._stub_tips(sl, i, k, solid, ref, ~covered)
+                tips = self._stub_tips(sl, i, k, comps, ~covered)
                 if tips is not None:
                     stub_mm3 += tips.volume_mm3()
                     under = sl.pillar_mask(i, tips, self.layer_z(k - 1), clear_prev)
                     prev, kept_prev = prev | under, kept_prev | under
+                    comps.hold(under)
                     sup_top = max(sup_top, p.supports.z_max)
             if p.mode == "prune":
-                kept = prune_layer(solid, kept_prev if k > 0 else None)
-                gone = solid & ~kept
-                if gone.any():
-                    self.removed[(i, k)] = np.flatnonzero(gone).astype(np.int32)
-                    removed += int(np.count_nonzero(gone))
-                solid = kept_prev = kept
+                gone = comps.free_mask_flat()  # what no tip holds: not connected below
+                if len(gone):
+                    self.removed[(i, k)] = gone.astype(np.int32)
+                    removed += len(gone)
+                    solid = solid.copy()
+                    solid.flat[gone] = False
+                    comps.drop_free()
+                kept_prev = solid
             env = lay["envelope"]
             near = lay["near"]
             if not (z_lo - self.layer_mm <= z <= z_hi + self.layer_mm):
                 env = None
-            self.islands += classify_layer(k, solid, prev, env, env_prev, near, p.name)
-            sup = lay["support"]
-            sup_px += int(np.count_nonzero(solid & sup))
-            part_px += int(np.count_nonzero(solid & ~sup))
+            if prev is not None:
+                self.islands += comps.islands(k, prev, env, env_prev, near, p.name)
+            box = comps.box  # nothing solid outside it
+            sup, sbox = lay["support"][box], solid[box]
+            sup_px += int(np.count_nonzero(sbox & sup))
+            part_px += int(np.count_nonzero(sbox & ~sup))
             prev, env_prev, clear_prev = solid, env, lay["clear"]
             covered = ~lay["clear"] if covered is None else (covered | ~lay["clear"])
         return {
@@ -224,18 +228,23 @@ class PlateSetup:
         r = p.supports.params.tip_diameter_mm / 2
         return max(float(SPECK_PX), math.pi * r * r / (px * py))
 
-    def _stub_tips(self, sl, i, k, solid, ref, open_below) -> Supports | None:
-        """Tips for layer k's components that rest on nothing in ``ref`` and can be reached
-        from the pad (``open_below``); adds them to part i's supports, returns the new ones."""
-        labels, ids = unsupported(solid, ref)
+    def _stub_tips(self, sl, i, k, comps: LayerComponents, open_below) -> Supports | None:
+        """Tips for layer k's components that rest on nothing below (``comps``: the layer's
+        components, held where over what the layer below kept) and can be reached from the pad
+        (``open_below``); adds them to part i's supports, returns the new ones."""
+        ids = comps.free_ids()
+        if len(ids) == 0:
+            return None
+        sizes = comps.sizes()
+        ids = ids[sizes[ids] >= self._stub_min_px(self.parts[i])]
         if len(ids) == 0:
             return None
         xs, ys = sl.window_axes(i)
-        objs = _ndimage().find_objects(labels)
-        sizes = np.bincount(labels.ravel())
-        min_px = self._stub_min_px(self.parts[i])
+        box = comps.box
+        xs, ys, reach = xs[box[1]], ys[box[0]], open_below[box]
+        boxes = comps.boxes(ids)
         found = [
-            stub_tip(labels, j, objs[j - 1], open_below, xs, ys) for j in ids if sizes[j] >= min_px
+            stub_tip(comps.labels, j, b, reach, xs, ys) for j, b in zip(ids, boxes, strict=True)
         ]
         found = [t for t in found if t is not None]
         if not found:
@@ -500,10 +509,38 @@ def _square_filter(mask: np.ndarray, radius_px: float, grow: bool) -> np.ndarray
         max(0, rows[0] - r) : rows[-1] + r + 1,
         max(0, cols[0] - r) : cols[-1] + r + 1,
     ]
+    m = mask[box]
+    if r <= 4:  # a few shifted ORs/ANDs beat scipy's 1-D filters on boolean layers
+        out[box] = _shift_filter(_shift_filter(m, r, 0, grow), r, 1, grow)
+        return out
     f = nd.maximum_filter1d if grow else nd.minimum_filter1d
-    m = mask[box].astype(np.uint8)
+    m = m.astype(np.uint8)
     m = f(f(m, 2 * r + 1, axis=0, mode="constant", cval=0), 2 * r + 1, axis=1, mode="constant")
     out[box] = m.astype(bool)
+    return out
+
+
+def _shift_filter(m: np.ndarray, r: int, axis: int, grow: bool) -> np.ndarray:
+    """Boolean max (``grow``) or min over a window of 2r+1 along ``axis``; outside is False."""
+    n = m.shape[axis]
+    out = m.copy()
+    op = np.logical_or if grow else np.logical_and
+
+    def span(a: int, b: int) -> tuple[slice, ...]:
+        s = [slice(None), slice(None)]
+        s[axis] = slice(a, b)
+        return tuple(s)
+
+    for d in range(1, r + 1):
+        if d >= n:
+            if not grow:
+                out[...] = False
+            break
+        op(out[span(0, n - d)], m[span(d, n)], out=out[span(0, n - d)])  # d further on
+        op(out[span(d, n)], m[span(0, n - d)], out=out[span(d, n)])  # d back
+        if not grow:  # past the edge counts as outside
+            out[span(0, d)] = False
+            out[span(n - d, n)] = False
     return out
 
 
