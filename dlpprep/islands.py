@@ -71,13 +71,15 @@ def prune_layer(cur: np.ndarray, kept_prev: np.ndarray | None) -> np.ndarray:
 
 
 class LayerComponents:
-    """The 8-connected components of one layer, labelled once (on the layer's bounding box)
-    and shared by the support planning, pruning and island classification of that layer.
+    """The 8-connected components of one layer that rest on nothing below, found once and
+    shared by the support planning, pruning and island classification of that layer.
 
-    A component is *held* once any of its pixels lies over solid passed to :meth:`hold`.
-    Pixels of components not yet held all lie in ``cur & ~below`` (the layer's new growth,
-    a small part of it), so their sizes, boxes and pixels come from that sparse set, never
-    from a pass over every label."""
+    Such a component lies wholly in the layer's new growth ``cur & ~below`` (a few percent of
+    the layer's solid): it is a component of the new growth with no 8-neighbour on ``cur &
+    below``. So only the new pixels are labelled (a sparse graph of their 8-neighbour pairs,
+    ``scipy.sparse.csgraph.connected_components``), never the whole layer. Component ids run
+    in raster order of their first pixel, as ``scipy.ndimage.label`` numbers them. A
+    component is *held* once any of its pixels touches solid passed to :meth:`hold`."""
 
     def __init__(self, cur: np.ndarray, below: np.ndarray | None):
         self.shape = cur.shape
@@ -86,44 +88,76 @@ class LayerComponents:
             self.box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
         else:
             self.box = np.s_[0:0, 0:0]
-        self.cur = cur[self.box]
-        if self.cur.size:
-            self.labels, self.count = _ndimage().label(self.cur, structure=EIGHT)
-        else:
-            self.labels, self.count = np.zeros(self.cur.shape, dtype=np.int32), 0
-        self.held = np.zeros(self.count + 1, dtype=bool)
+        c = cur[self.box]
+        self._w = max(1, c.shape[1])
+        idx = np.zeros(0, dtype=np.int64)
+        if below is not None:  # (the first layer stands on the platform: nothing is free)
+            idx = np.flatnonzero(c & ~below[self.box])
+        self._idx, self._lab, self.count = idx, np.zeros(len(idx), dtype=np.int64), 0
+        self.held = np.ones(1, dtype=bool)
+        if len(idx):
+            self._label_new(c, below[self.box])
+
+    def _label_new(self, c: np.ndarray, b: np.ndarray) -> None:
+        """Components of the new pixels; held where one has an 8-neighbour on ``c & b``."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        idx, (h, w) = self._idx, c.shape
+        r, cc = np.divmod(idx, w)
+        src, dst, on_old = [], [], []
+        for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1), (0, -1), (-1, 1), (-1, 0), (-1, -1)):
+            rr, c2 = r + dr, cc + dc
+            ok = np.flatnonzero((rr >= 0) & (rr < h) & (c2 >= 0) & (c2 < w))
+            rr, c2 = rr[ok], c2[ok]
+            cv, bv = c[rr, c2], b[rr, c2]
+            on_old.append(ok[cv & bv])
+            if dr > 0 or (dr == 0 and dc > 0):  # each new-new pair once
+                nw = cv & ~bv
+                src.append(ok[nw])
+                dst.append(np.searchsorted(idx, (rr * w + c2)[nw]))
+        n = len(idx)
+        s, d = np.concatenate(src), np.concatenate(dst)
+        graph = coo_matrix((np.ones(len(s), dtype=np.int8), (s, d)), shape=(n, n))
+        count, lab = connected_components(graph, directed=False)
+        _, first = np.unique(lab, return_index=True)  # renumber by first pixel, from 1
+        rank = np.empty(count, dtype=np.int64)
+        rank[np.argsort(first, kind="stable")] = np.arange(1, count + 1)
+        self._lab, self.count = rank[lab], count
+        self.held = np.zeros(count + 1, dtype=bool)
         self.held[0] = True
-        self._free: tuple[np.ndarray, np.ndarray] | None = None
-        if below is None:  # the first layer stands on the platform
-            self.held[:] = True
-        else:
-            self.hold(below)
-            new = self.cur & ~below[self.box]
-            idx = np.flatnonzero(new)
-            lab = self.labels.ravel()[idx]
-            keep = ~self.held[lab]
-            self._free = (idx[keep], lab[keep])  # raster order (ascending idx)
+        self.held[self._lab[np.concatenate(on_old)]] = True
 
     @property
     def origin(self) -> tuple[int, int]:
-        """(row, col) of the labelled box in the layer."""
+        """(row, col) of the layer's bounding box, where the pixel indices start."""
         return self.box[0].start, self.box[1].start
 
     def hold(self, below: np.ndarray) -> None:
         """Mark the components with a pixel over ``below`` (a mask of the layer's shape)."""
-        self.held[self.labels[self.cur & below[self.box]]] = True
+        if not len(self._idx):
+            return
+        r, c = np.divmod(self._idx, self._w)
+        hit = below[self.box][r, c]
+        self.held[self._lab[hit]] = True
 
     def drop_free(self) -> None:
         """The free components were removed from the layer (pruned): none is left free."""
         self.held[:] = True
 
     def free(self) -> tuple[np.ndarray, np.ndarray]:
-        """(box-flat pixel indices, labels) of every pixel of a component not held, ascending."""
-        if self._free is None:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32)
-        idx, lab = self._free
-        keep = ~self.held[lab]
-        return idx[keep], lab[keep]
+        """(box-flat pixel indices, ids) of every pixel of a component not held, ascending."""
+        keep = ~self.held[self._lab]
+        return self._idx[keep], self._lab[keep]
+
+    def component(self, j: int) -> tuple[tuple[slice, slice], np.ndarray]:
+        """(bounding slices in the box, boolean mask on them) of component ``j``."""
+        idx, lab = self.free()
+        r, c = np.divmod(idx[lab == j], self._w)
+        sl = np.s_[r.min() : r.max() + 1, c.min() : c.max() + 1]
+        mask = np.zeros((sl[0].stop - sl[0].start, sl[1].stop - sl[1].start), dtype=bool)
+        mask[r - sl[0].start, c - sl[1].start] = True
+        return sl, mask
 
     def free_ids(self) -> np.ndarray:
         """Ids of the components not held, ascending."""
@@ -133,24 +167,10 @@ class LayerComponents:
         """Pixels per label (0 for held components and the background)."""
         return np.bincount(self.free()[1], minlength=self.count + 1)
 
-    def boxes(self, ids: np.ndarray) -> list[tuple[slice, slice]]:
-        """Bounding slices (in the labelled box) of the free components ``ids``."""
-        idx, lab = self.free()
-        w = max(1, self.labels.shape[1])
-        r, c = idx // w, idx % w
-        n = self.count + 1
-        r0, c0 = np.full(n, np.iinfo(np.int64).max), np.full(n, np.iinfo(np.int64).max)
-        r1, c1 = np.full(n, -1), np.full(n, -1)
-        np.minimum.at(r0, lab, r)
-        np.minimum.at(c0, lab, c)
-        np.maximum.at(r1, lab, r)
-        np.maximum.at(c1, lab, c)
-        return [np.s_[r0[j] : r1[j] + 1, c0[j] : c1[j] + 1] for j in ids]
-
     def free_mask_flat(self) -> np.ndarray:
         """Layer-flat indices (row-major on the whole layer, ascending) of the free pixels."""
         idx = self.free()[0]
-        w = max(1, self.labels.shape[1])
+        w = self._w
         r0, c0 = self.origin
         return ((idx // w + r0) * self.shape[1] + (idx % w + c0)).astype(np.int64)
 
@@ -171,7 +191,7 @@ class LayerComponents:
         order = np.argsort(lab, kind="stable")  # by label, raster order inside each
         idx, lab = idx[order], lab[order]
         _, first, sizes = np.unique(lab, return_index=True, return_counts=True)
-        w = max(1, self.labels.shape[1])
+        w = self._w
         r0, c0 = self.origin
         new_env = None
         if envelope is not None:
@@ -197,7 +217,7 @@ class LayerComponents:
             else:
                 kind = "interior"
             r, c = divmod(int(pix[0]), w)
-            out.append(Island(k, int(size), kind, r + r0, c + c0, part))
+            out.append(Island(k, int(size), kind, int(r + r0), int(c + c0), part))
         return out
 
 

@@ -242,10 +242,10 @@ class PlateSetup:
         xs, ys = sl.window_axes(i)
         box = comps.box
         xs, ys, reach = xs[box[1]], ys[box[0]], open_below[box]
-        boxes = comps.boxes(ids)
-        found = [
-            stub_tip(comps.labels, j, b, reach, xs, ys) for j, b in zip(ids, boxes, strict=True)
-        ]
+        found = []
+        for j in ids:
+            (rs, cs), mask = comps.component(j)
+            found.append(stub_tip(mask, reach[rs, cs], xs[cs], ys[rs]))
         found = [t for t in found if t is not None]
         if not found:
             return None
@@ -355,7 +355,7 @@ class PlateSlicer:
     def pillar_mask(self, i: int, supports: Supports, z: float, clear: np.ndarray) -> np.ndarray:
         """Pixels of ``supports``' pillars at height z on part i's window, where ``clear``."""
         xs, ys = self.window_axes(i)
-        return (supports.layer_sdf(z, xs, ys) < 0) & clear
+        return supports.layer_mask(z, xs, ys) & clear
 
     def _envelope(self, p: PlacedPart, z: float, xs, ys, exact: bool) -> dict[str, np.ndarray]:
         """The object's section on the window: ``inside``; ``clear`` (outside or within the tip
@@ -426,10 +426,13 @@ class PlateSlicer:
                 out[self._skin(p, z, xs, ys, env["sdf"])] = 255
         stubs = None
         if pillars_here:
-            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & env["clear"]
-            held = p.supports.subset("stub", below_z=z) if self.apply_removed else None
-            if held is not None and len(held):  # under their contacts: clear columns
-                stubs = self.pillar_mask(i, held, z, env["clear"])
+            sp = p.supports
+            held = (sp.kinds == "stub") & (sp.z_top >= z) if self.apply_removed else None
+            if held is not None and held.any():  # stubs under their contacts: clear columns
+                stubs = sp.layer_mask(z, xs, ys, held) & env["clear"]
+                pillars = (sp.layer_mask(z, xs, ys, ~held) & env["clear"]) | stubs
+            else:
+                pillars = sp.layer_mask(z, xs, ys) & env["clear"]
             out[pillars] = 255
             sup |= pillars
         if self.apply_removed:

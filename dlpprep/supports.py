@@ -95,10 +95,35 @@ class Supports:
         within a pixel or more around each disc, ``inf`` further away. All pillars at once:
         one stamp of pixel offsets per pillar, merged with ``np.minimum.at``."""
         out = np.full((len(ys), len(xs)), np.inf, dtype=np.float32)
+        st = self._stamps(z, xs, ys, None)
+        if st is not None:
+            ic, jc, d = st
+            np.minimum.at(out, (ic, jc), d)
+        return out
+
+    def layer_mask(
+        self, z: float, xs: np.ndarray, ys: np.ndarray, select: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``layer_sdf(z, xs, ys) < 0`` of the pillars in ``select`` (a boolean per pillar;
+        all when None), without the distance image: the stamps' pixels inside a disc are set."""
+        out = np.zeros((len(ys), len(xs)), dtype=bool)
+        st = self._stamps(z, xs, ys, select)
+        if st is not None:
+            ic, jc, d = st
+            inside = d < 0
+            out[ic[inside], jc[inside]] = True
+        return out
+
+    def _stamps(self, z: float, xs: np.ndarray, ys: np.ndarray, select: np.ndarray | None):
+        """(row, col, float32 distance) of every stamp pixel on the grid of the active pillars
+        (in ``select``) at height z; None when there is none."""
         r = self.radius(z)
-        on = np.flatnonzero(r > 0)
+        on = r > 0
+        if select is not None:
+            on &= select
+        on = np.flatnonzero(on)
         if not len(xs) or not len(ys) or not len(on):
-            return out
+            return None
         px = float(xs[1] - xs[0]) if len(xs) > 1 else 1.0
         py = float(ys[1] - ys[0]) if len(ys) > 1 else 1.0
         rmax = float(r[on].max())
@@ -113,8 +138,7 @@ class Supports:
         dx = xs[jc] - self.x[on][:, None, None]
         dy = ys[ic] - self.y[on][:, None, None]
         d = (np.sqrt(dx * dx + dy * dy) - r[on][:, None, None]).astype(np.float32)
-        np.minimum.at(out, (ic[ok], jc[ok]), d[ok])
-        return out
+        return ic[ok], jc[ok], d[ok]
 
     def volume_mm3(self) -> float:
         """Analytic volume of the pillars before clipping (cylinder + frustum + tip)."""
@@ -253,23 +277,21 @@ def plan_supports(
 
 
 def stub_tip(
-    labels: np.ndarray,
-    label: int,
-    sl: tuple[slice, slice],
+    comp: np.ndarray,
     open_below: np.ndarray,
     xs: np.ndarray,
     ys: np.ndarray,
 ) -> tuple[float, float] | None:
-    """Where a tip goes under component ``label`` of a layer that would start in mid-air:
-    the pixel centre (build mm) of its pixels whose column down to the pad is clear of the
-    object (``open_below``) that lies deepest inside the component (largest distance to its
-    edge, so the tip's disc covers most of it); None when no pixel of it can be reached.
-    ``sl``: the component's bounding slices (``scipy.ndimage.find_objects``)."""
+    """Where a tip goes under a component of a layer that would start in mid-air (``comp``:
+    its mask on its bounding box, whose pixel centres are ``xs``, ``ys``): the pixel centre
+    (build mm) of its pixels whose column down to the pad is clear of the object
+    (``open_below``, on the same box) that lies deepest inside the component (largest
+    chessboard distance to its edge, so the tip's disc covers most of it; the first such
+    pixel in raster order); None when no pixel of it can be reached."""
     nd = _ndimage()
-    comp = labels[sl] == label
-    reach = comp & open_below[sl]
+    reach = comp & open_below
     if not reach.any():
         return None
     depth = nd.distance_transform_cdt(np.pad(comp, 1), metric="chessboard")[1:-1, 1:-1]
     r, c = np.unravel_index(int(np.argmax(np.where(reach, depth, -1))), comp.shape)
-    return float(xs[c + sl[1].start]), float(ys[r + sl[0].start])
+    return float(xs[c]), float(ys[r])

@@ -3,6 +3,7 @@ plain definitions written here (scipy's label on the whole layer, binary morphol
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -46,17 +47,20 @@ def test_free_components_match_the_definition(seed):
     got = comps.islands(5, below)  # no envelope: classes speck | island
     assert {(i.row, i.col): i.pixels for i in got} == want
     assert all((i.kind == "speck") == (i.pixels < SPECK_PX) for i in got)
-    # the sizes and boxes the tip planning uses
+    json.dumps([i.__dict__ for i in got])  # dlpprep.json lists them: plain ints
+    # the sizes and pixels the tip planning uses
     ids = comps.free_ids()
     sizes = comps.sizes()
     assert sorted(int(sizes[j]) for j in ids) == sorted(want.values())
-    lab = np.zeros(cur.shape, dtype=np.int64)
-    lab[comps.box] = comps.labels
-    for j, b in zip(ids, comps.boxes(ids), strict=True):
-        m = comps.labels == j
-        rows, cols = np.flatnonzero(m.any(1)), np.flatnonzero(m.any(0))
-        assert (b[0].start, b[0].stop) == (rows[0], rows[-1] + 1)
-        assert (b[1].start, b[1].stop) == (cols[0], cols[-1] + 1)
+    lab, _ = ndimage.label(cur, structure=EIGHT)
+    r0, c0 = comps.origin
+    for j in ids:
+        (rs, cs), mask = comps.component(j)
+        rr, cc = np.nonzero(mask)
+        whole = lab == lab[rr[0] + rs.start + r0, cc[0] + cs.start + c0]
+        expect = np.zeros(cur.shape, dtype=bool)
+        expect[rr + rs.start + r0, cc + cs.start + c0] = True
+        assert (expect == whole).all()
     # holding more (a tip's pillar under the layer) frees fewer; pruning removes the rest
     comps.hold(extra)
     want2 = _free_components(cur, below | extra)

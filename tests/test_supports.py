@@ -153,3 +153,22 @@ def test_seeded_sweep_supported_tilted_batches_have_no_islands(seed, tmp_path):
     assert _islands_read_back(result.path) == [], (pore, strut, orientation, profile, pitch)
     st = job.setup.stats  # tips hold the big stubs: little is left to prune (4 mm cubes)
     assert st["pruned_mm3"] / (st["part_mm3"] + st["pruned_mm3"]) < 0.05
+
+
+def test_layer_mask_is_the_union_of_discs():
+    """The pillars' boolean layer (no distance image) against the discs' closed form here:
+    a pixel centre is inside when it lies within r(z) of some contact's axis."""
+    job = _cube45(size=5.0)
+    sup = job.setup.parts[0].supports
+    rng = np.random.default_rng(3)
+    xs = np.arange(sup.x.min() - 1, sup.x.max() + 1, 0.05) + 0.025
+    ys = np.arange(sup.y.min() - 1, sup.y.max() + 1, 0.05) + 0.025
+    for z in rng.uniform(sup.z_base, sup.z_top.max() + 0.5, 6):
+        r = sup.radius(float(z))
+        d = np.hypot(xs[None, :, None] - sup.x, ys[:, None, None] - sup.y) - r
+        want = ((d < 0) & (r > 0)).any(axis=2)
+        assert (sup.layer_mask(float(z), xs, ys) == want).all()
+        assert (sup.layer_mask(float(z), xs, ys) == (sup.layer_sdf(float(z), xs, ys) < 0)).all()
+        pick = rng.random(len(sup)) < 0.5
+        part = ((d < 0) & (r > 0) & pick).any(axis=2)
+        assert (sup.layer_mask(float(z), xs, ys, pick) == part).all()
