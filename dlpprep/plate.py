@@ -333,7 +333,11 @@ class PlateSlicer:
         pr = setup.printer
         self.width, self.height = pr.resolution
         self.px, self.py = pr.pixel_pitch_mm
-        self.slicers = [Slicer(p.setup) for p in setup.parts]
+        self.shapes = [_shared_section(p.setup.shape) for p in setup.parts]
+        self.slicers = [
+            Slicer(replace(p.setup, shape=sh))
+            for p, sh in zip(setup.parts, self.shapes, strict=True)
+        ]
         # tips bite this far into the envelope (one pixel or layer) so that contact does not
         # hinge on where the pixel grid falls; pillars never reach further into the pores
         self.bite_mm = max(self.px, self.py, setup.layer_mm)
@@ -357,7 +361,7 @@ class PlateSlicer:
         xs, ys = self.window_axes(i)
         return supports.layer_mask(z, xs, ys) & clear
 
-    def _envelope(self, p: PlacedPart, z: float, xs, ys, exact: bool) -> dict[str, np.ndarray]:
+    def _envelope(self, i: int, z: float, xs, ys, exact: bool) -> dict[str, np.ndarray]:
         """The object's section on the window: ``inside``; ``clear`` (outside or within the tip
         bite of the surface); ``near`` (within the boundary band: an array, or for meshes a
         function computing it on demand); ``sdf`` when exact.
@@ -367,7 +371,7 @@ class PlateSlicer:
         for, ``clear`` and ``near`` come from erosion/dilation of its section by squares of the
         same radii in whole pixels, chessboard metric (the mesh distance is pixel-accurate
         either way; separable min/max filters cost ~5 ms where a disc erosion costs ~100)."""
-        pl, shape = p.setup.placement, p.setup.shape
+        pl, shape = self.setup.parts[i].setup.placement, self.shapes[i]
         shape_out = (len(ys), len(xs))
         band = 2.0 * max(self.px, self.py, self.setup.layer_mm)
         if exact or isinstance(shape, ImplicitShape):
@@ -416,7 +420,7 @@ class PlateSlicer:
         env = None
         pillars_here = p.supports is not None and z <= p.supports.z_max
         if envelope or p.mode == "skin" or pillars_here:
-            env = self._envelope(p, z, xs, ys, exact=p.mode == "skin")
+            env = self._envelope(i, z, xs, ys, exact=p.mode == "skin")
         if in_part:
             wm = sl.window_mask(k)
             a, b = sl.r0 - r0, sl.c0 - c0
@@ -489,6 +493,45 @@ class PlateSlicer:
     def layer(self, k: int) -> np.ndarray:
         """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""
         return frame_image(self.setup.printer, self.window, self.window_mask(k))
+
+
+class _SharedSection:
+    """A mesh whose section is filled once per layer: the part window's fill (the plate
+    pass's envelope) is sliced for the part slicer's smaller window. Exact: the even-odd
+    scanline fill decides each pixel centre alone, and both grids are the same pixel centres
+    (``(col + 0.5) · pitch``), so a sub-grid's fill is a slice of the larger one."""
+
+    def __init__(self, shape):
+        self._shape = shape
+        self._last: tuple | None = None
+
+    def __getattr__(self, name: str):
+        return getattr(self._shape, name)
+
+    def layer_inside(self, pl: Placement, z: float, xs: np.ndarray, ys: np.ndarray):
+        last = self._last
+        if last is not None and last[0] == z and last[1] is pl:
+            cols, rows = _sub_run(last[2], xs), _sub_run(last[3], ys)
+            if cols is not None and rows is not None:
+                return last[4][rows, cols]
+        mask = self._shape.layer_inside(pl, z, xs, ys)
+        self._last = (z, pl, xs, ys, mask)
+        return mask
+
+
+def _sub_run(big: np.ndarray, small: np.ndarray) -> slice | None:
+    """The slice of ``big`` equal to ``small`` (both ascending pixel centres), else None."""
+    if not len(small) or not len(big):
+        return None
+    o = int(np.searchsorted(big, small[0]))
+    if o + len(small) <= len(big) and np.array_equal(big[o : o + len(small)], small):
+        return slice(o, o + len(small))
+    return None
+
+
+def _shared_section(shape):
+    """Meshes get :class:`_SharedSection`; implicit shapes are cheap to sample as they are."""
+    return _SharedSection(shape) if hasattr(shape, "section_segments") else shape
 
 
 def _ndimage():
