@@ -437,14 +437,14 @@ class PlateSlicer:
                 pillars = (sp.layer_mask(z, xs, ys, ~held) & env["clear"]) | stubs
             else:
                 pillars = sp.layer_mask(z, xs, ys) & env["clear"]
-            out[pillars] = 255
+            np.maximum(out, pillars.view(np.uint8) * np.uint8(255), out=out)  # = out[pillars] = 255
             sup |= pillars
         if self.apply_removed:
             gone = s.removed.get((i, k))
             if gone is not None:
                 out.flat[gone] = 0
             if stubs is not None:  # planned after pruning below them: never pruned away
-                out[stubs] = 255
+                np.maximum(out, stubs.view(np.uint8) * np.uint8(255), out=out)
         if envelope and env is not None:
             res["envelope"] = env["inside"]
             res["clear"] = env["clear"]
