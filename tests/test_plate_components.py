@@ -92,3 +92,31 @@ def test_square_filter_is_binary_morphology(seed, radius):
     assert (_square_filter(m, radius, grow=True) == ndimage.binary_dilation(m, square)).all()
     eroded = ndimage.binary_erosion(m, square, border_value=0)
     assert (_square_filter(m, radius, grow=False) == eroded).all()
+
+
+def test_shared_section_is_the_meshs_own_fill(tmp_path):
+    """The part slicer's window reads a slice of the part window's fill: the same pixels as
+    the mesh filling the smaller grid itself (a torus: a section with a hole)."""
+    from types import SimpleNamespace
+
+    import trimesh
+
+    from dlpprep.design.mesh import load_mesh_shape
+    from dlpprep.placement import Placement
+    from dlpprep.plate import _SharedSection
+
+    trimesh.creation.torus(3.0, 1.2, major_sections=40, minor_sections=20).export(
+        tmp_path / "t.stl"
+    )
+    mesh = load_mesh_shape(SimpleNamespace(path="t.stl", units="mm", scale=1.0), tmp_path)
+    pl = Placement(np.eye(3), np.array([5.0, 5.0, 1.2]), np.array([0.8, 0.8, 0]), np.ones(3))
+    shared = _SharedSection(mesh)
+    pitch = 0.05
+    big_x, big_y = (np.arange(0, 200) + 0.5) * pitch, (np.arange(3, 190) + 0.5) * pitch
+    sub_x, sub_y = (np.arange(17, 181) + 0.5) * pitch, (np.arange(20, 150) + 0.5) * pitch
+    for z in (0.3, 1.2, 2.05):
+        full = shared.layer_inside(pl, z, big_x, big_y).copy()
+        part = shared.layer_inside(pl, z, sub_x, sub_y)
+        assert shared._last[2] is big_x  # answered from the big grid's fill
+        assert part.any() and (part == mesh.layer_inside(pl, z, sub_x, sub_y)).all()
+        assert (full == mesh.layer_inside(pl, z, big_x, big_y)).all()
