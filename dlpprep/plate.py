@@ -505,7 +505,9 @@ class _SharedSection:
         self._shape = shape
         self._last: tuple | None = None
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str):  # everything else is the mesh's own
+        if name.startswith("__") or name == "_shape":  # copy/pickle probing an empty object
+            raise AttributeError(name)
         return getattr(self._shape, name)
 
     def layer_inside(self, pl: Placement, z: float, xs: np.ndarray, ys: np.ndarray):

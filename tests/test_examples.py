@@ -67,16 +67,17 @@ def test_the_check_finds_what_it_should(tmp_path):
     assert read_back(path) == (1, [(3, 9)])
 
 
-# The vertebrae (D4K, 2800 × 1660 px, about 1000 and 1600 layers, ~1700 support pillars) take
-# minutes to build and read back on two cores, far over this file's budget: they run when
-# DLPPREP_ALL_EXAMPLES=1 is set (docs/build-plate.md gives their measured cost).
+# The vertebrae (D4K, 2800 × 1660 px, about 1000 and 1600 layers, ~1700 support pillars) build
+# in about 53 s and 67 s and, with this file's read-back, take 93 s and 140 s on two shared
+# cores, over this file's budget: they run when DLPPREP_ALL_EXAMPLES=1 is set
+# (docs/build-plate.md gives their measured cost).
 LARGE = {"vertebra-L2.yaml", "vertebra-L2-45.yaml"}
 EXAMPLE_JOBS = [
     pytest.param(
         p.name,
         marks=pytest.mark.skipif(
             p.name in LARGE and not os.environ.get("DLPPREP_ALL_EXAMPLES"),
-            reason="large example: set DLPPREP_ALL_EXAMPLES=1 (minutes on two cores)",
+            reason="large example: set DLPPREP_ALL_EXAMPLES=1 (1.5–2.5 min each on two cores)",
         ),
     )
     for p in sorted(EXAMPLES.glob("*.yaml"))
