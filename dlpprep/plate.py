@@ -29,10 +29,8 @@ from dlpprep.exposure import ExposurePlan
 from dlpprep.islands import (
     SPECK_PX,
     Island,
-    classify_layer,
-    prune_layer,
+    LayerComponents,
     summary_lines,
-    unsupported,
 )
 from dlpprep.packing import Footprint, pack
 from dlpprep.placement import Placement, orientation_matrix, place
@@ -179,28 +177,34 @@ class PlateSetup:
             lay = sl.part_layers(i, k, envelope=True)
             solid = lay["solid"] >= 128
             ref = kept_prev if p.mode == "prune" else prev
+            comps = LayerComponents(solid, ref)  # labelled once, for tips, prune and islands
             if p.supports is not None and ref is not None and covered is not None:
-                tips = self._stub_tips(sl, i, k, solid, ref, ~covered)
+                tips = self._stub_tips(sl, i, k, comps, ~covered)
                 if tips is not None:
                     stub_mm3 += tips.volume_mm3()
                     under = sl.pillar_mask(i, tips, self.layer_z(k - 1), clear_prev)
                     prev, kept_prev = prev | under, kept_prev | under
+                    comps.hold(under)
                     sup_top = max(sup_top, p.supports.z_max)
             if p.mode == "prune":
-                kept = prune_layer(solid, kept_prev if k > 0 else None)
-                gone = solid & ~kept
-                if gone.any():
-                    self.removed[(i, k)] = np.flatnonzero(gone).astype(np.int32)
-                    removed += int(np.count_nonzero(gone))
-                solid = kept_prev = kept
+                gone = comps.free_mask_flat()  # what no tip holds: not connected below
+                if len(gone):
+                    self.removed[(i, k)] = gone.astype(np.int32)
+                    removed += len(gone)
+                    solid = solid.copy()
+                    solid.flat[gone] = False
+                    comps.drop_free()
+                kept_prev = solid
             env = lay["envelope"]
             near = lay["near"]
             if not (z_lo - self.layer_mm <= z <= z_hi + self.layer_mm):
                 env = None
-            self.islands += classify_layer(k, solid, prev, env, env_prev, near, p.name)
-            sup = lay["support"]
-            sup_px += int(np.count_nonzero(solid & sup))
-            part_px += int(np.count_nonzero(solid & ~sup))
+            if prev is not None:
+                self.islands += comps.islands(k, prev, env, env_prev, near, p.name)
+            box = comps.box  # nothing solid outside it
+            sup, sbox = lay["support"][box], solid[box]
+            sup_px += int(np.count_nonzero(sbox & sup))
+            part_px += int(np.count_nonzero(sbox & ~sup))
             prev, env_prev, clear_prev = solid, env, lay["clear"]
             covered = ~lay["clear"] if covered is None else (covered | ~lay["clear"])
         return {
@@ -224,19 +228,24 @@ class PlateSetup:
         r = p.supports.params.tip_diameter_mm / 2
         return max(float(SPECK_PX), math.pi * r * r / (px * py))
 
-    def _stub_tips(self, sl, i, k, solid, ref, open_below) -> Supports | None:
-        """Tips for layer k's components that rest on nothing in ``ref`` and can be reached
-        from the pad (``open_below``); adds them to part i's supports, returns the new ones."""
-        labels, ids = unsupported(solid, ref)
+    def _stub_tips(self, sl, i, k, comps: LayerComponents, open_below) -> Supports | None:
+        """Tips for layer k's components that rest on nothing below (``comps``: the layer's
+        components, held where over what the layer below kept) and can be reached from the pad
+        (``open_below``); adds them to part i's supports, returns the new ones."""
+        ids = comps.free_ids()
+        if len(ids) == 0:
+            return None
+        sizes = comps.sizes()
+        ids = ids[sizes[ids] >= self._stub_min_px(self.parts[i])]
         if len(ids) == 0:
             return None
         xs, ys = sl.window_axes(i)
-        objs = _ndimage().find_objects(labels)
-        sizes = np.bincount(labels.ravel())
-        min_px = self._stub_min_px(self.parts[i])
-        found = [
-            stub_tip(labels, j, objs[j - 1], open_below, xs, ys) for j in ids if sizes[j] >= min_px
-        ]
+        box = comps.box
+        xs, ys, reach = xs[box[1]], ys[box[0]], open_below[box]
+        found = []
+        for j in ids:
+            (rs, cs), mask = comps.component(j)
+            found.append(stub_tip(mask, reach[rs, cs], xs[cs], ys[rs]))
         found = [t for t in found if t is not None]
         if not found:
             return None
@@ -324,7 +333,11 @@ class PlateSlicer:
         pr = setup.printer
         self.width, self.height = pr.resolution
         self.px, self.py = pr.pixel_pitch_mm
-        self.slicers = [Slicer(p.setup) for p in setup.parts]
+        self.shapes = [_shared_section(p.setup.shape) for p in setup.parts]
+        self.slicers = [
+            Slicer(replace(p.setup, shape=sh))
+            for p, sh in zip(setup.parts, self.shapes, strict=True)
+        ]
         # tips bite this far into the envelope (one pixel or layer) so that contact does not
         # hinge on where the pixel grid falls; pillars never reach further into the pores
         self.bite_mm = max(self.px, self.py, setup.layer_mm)
@@ -346,9 +359,9 @@ class PlateSlicer:
     def pillar_mask(self, i: int, supports: Supports, z: float, clear: np.ndarray) -> np.ndarray:
         """Pixels of ``supports``' pillars at height z on part i's window, where ``clear``."""
         xs, ys = self.window_axes(i)
-        return (supports.layer_sdf(z, xs, ys) < 0) & clear
+        return supports.layer_mask(z, xs, ys) & clear
 
-    def _envelope(self, p: PlacedPart, z: float, xs, ys, exact: bool) -> dict[str, np.ndarray]:
+    def _envelope(self, i: int, z: float, xs, ys, exact: bool) -> dict[str, np.ndarray]:
         """The object's section on the window: ``inside``; ``clear`` (outside or within the tip
         bite of the surface); ``near`` (within the boundary band: an array, or for meshes a
         function computing it on demand); ``sdf`` when exact.
@@ -358,7 +371,7 @@ class PlateSlicer:
         for, ``clear`` and ``near`` come from erosion/dilation of its section by squares of the
         same radii in whole pixels, chessboard metric (the mesh distance is pixel-accurate
         either way; separable min/max filters cost ~5 ms where a disc erosion costs ~100)."""
-        pl, shape = p.setup.placement, p.setup.shape
+        pl, shape = self.setup.parts[i].setup.placement, self.shapes[i]
         shape_out = (len(ys), len(xs))
         band = 2.0 * max(self.px, self.py, self.setup.layer_mm)
         if exact or isinstance(shape, ImplicitShape):
@@ -407,7 +420,7 @@ class PlateSlicer:
         env = None
         pillars_here = p.supports is not None and z <= p.supports.z_max
         if envelope or p.mode == "skin" or pillars_here:
-            env = self._envelope(p, z, xs, ys, exact=p.mode == "skin")
+            env = self._envelope(i, z, xs, ys, exact=p.mode == "skin")
         if in_part:
             wm = sl.window_mask(k)
             a, b = sl.r0 - r0, sl.c0 - c0
@@ -417,18 +430,21 @@ class PlateSlicer:
                 out[self._skin(p, z, xs, ys, env["sdf"])] = 255
         stubs = None
         if pillars_here:
-            pillars = (p.supports.layer_sdf(z, xs, ys) < 0) & env["clear"]
-            held = p.supports.subset("stub", below_z=z) if self.apply_removed else None
-            if held is not None and len(held):  # under their contacts: clear columns
-                stubs = self.pillar_mask(i, held, z, env["clear"])
-            out[pillars] = 255
+            sp = p.supports
+            held = (sp.kinds == "stub") & (sp.z_top >= z) if self.apply_removed else None
+            if held is not None and held.any():  # stubs under their contacts: clear columns
+                stubs = sp.layer_mask(z, xs, ys, held) & env["clear"]
+                pillars = (sp.layer_mask(z, xs, ys, ~held) & env["clear"]) | stubs
+            else:
+                pillars = sp.layer_mask(z, xs, ys) & env["clear"]
+            np.maximum(out, pillars.view(np.uint8) * np.uint8(255), out=out)  # = out[pillars] = 255
             sup |= pillars
         if self.apply_removed:
             gone = s.removed.get((i, k))
             if gone is not None:
                 out.flat[gone] = 0
             if stubs is not None:  # planned after pruning below them: never pruned away
-                out[stubs] = 255
+                np.maximum(out, stubs.view(np.uint8) * np.uint8(255), out=out)
         if envelope and env is not None:
             res["envelope"] = env["inside"]
             res["clear"] = env["clear"]
@@ -479,6 +495,47 @@ class PlateSlicer:
         return frame_image(self.setup.printer, self.window, self.window_mask(k))
 
 
+class _SharedSection:
+    """A mesh whose section is filled once per layer: the part window's fill (the plate
+    pass's envelope) is sliced for the part slicer's smaller window. Exact: the even-odd
+    scanline fill decides each pixel centre alone, and both grids are the same pixel centres
+    (``(col + 0.5) · pitch``), so a sub-grid's fill is a slice of the larger one."""
+
+    def __init__(self, shape):
+        self._shape = shape
+        self._last: tuple | None = None
+
+    def __getattr__(self, name: str):  # everything else is the mesh's own
+        if name.startswith("__") or name == "_shape":  # copy/pickle probing an empty object
+            raise AttributeError(name)
+        return getattr(self._shape, name)
+
+    def layer_inside(self, pl: Placement, z: float, xs: np.ndarray, ys: np.ndarray):
+        last = self._last
+        if last is not None and last[0] == z and last[1] is pl:
+            cols, rows = _sub_run(last[2], xs), _sub_run(last[3], ys)
+            if cols is not None and rows is not None:
+                return last[4][rows, cols]
+        mask = self._shape.layer_inside(pl, z, xs, ys)
+        self._last = (z, pl, xs, ys, mask)
+        return mask
+
+
+def _sub_run(big: np.ndarray, small: np.ndarray) -> slice | None:
+    """The slice of ``big`` equal to ``small`` (both ascending pixel centres), else None."""
+    if not len(small) or not len(big):
+        return None
+    o = int(np.searchsorted(big, small[0]))
+    if o + len(small) <= len(big) and np.array_equal(big[o : o + len(small)], small):
+        return slice(o, o + len(small))
+    return None
+
+
+def _shared_section(shape):
+    """Meshes get :class:`_SharedSection`; implicit shapes are cheap to sample as they are."""
+    return _SharedSection(shape) if hasattr(shape, "section_segments") else shape
+
+
 def _ndimage():
     """scipy.ndimage, imported on first use (it costs ~0.3 s of every CLI start otherwise)."""
     from scipy import ndimage
@@ -500,10 +557,38 @@ def _square_filter(mask: np.ndarray, radius_px: float, grow: bool) -> np.ndarray
         max(0, rows[0] - r) : rows[-1] + r + 1,
         max(0, cols[0] - r) : cols[-1] + r + 1,
     ]
+    m = mask[box]
+    if r <= 4:  # a few shifted ORs/ANDs beat scipy's 1-D filters on boolean layers
+        out[box] = _shift_filter(_shift_filter(m, r, 0, grow), r, 1, grow)
+        return out
     f = nd.maximum_filter1d if grow else nd.minimum_filter1d
-    m = mask[box].astype(np.uint8)
+    m = m.astype(np.uint8)
     m = f(f(m, 2 * r + 1, axis=0, mode="constant", cval=0), 2 * r + 1, axis=1, mode="constant")
     out[box] = m.astype(bool)
+    return out
+
+
+def _shift_filter(m: np.ndarray, r: int, axis: int, grow: bool) -> np.ndarray:
+    """Boolean max (``grow``) or min over a window of 2r+1 along ``axis``; outside is False."""
+    n = m.shape[axis]
+    out = m.copy()
+    op = np.logical_or if grow else np.logical_and
+
+    def span(a: int, b: int) -> tuple[slice, ...]:
+        s = [slice(None), slice(None)]
+        s[axis] = slice(a, b)
+        return tuple(s)
+
+    for d in range(1, r + 1):
+        if d >= n:
+            if not grow:
+                out[...] = False
+            break
+        op(out[span(0, n - d)], m[span(d, n)], out=out[span(0, n - d)])  # d further on
+        op(out[span(d, n)], m[span(0, n - d)], out=out[span(d, n)])  # d back
+        if not grow:  # past the edge counts as outside
+            out[span(0, d)] = False
+            out[span(n - d, n)] = False
     return out
 
 
