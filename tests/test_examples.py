@@ -5,7 +5,6 @@ here (not dlpprep's islands module): no leading empty layer, and no 8-connected 
 from __future__ import annotations
 
 import io
-import os
 import zipfile
 
 import numpy as np
@@ -68,18 +67,13 @@ def test_the_check_finds_what_it_should(tmp_path):
 
 
 # The vertebrae (D4K, 2800 × 1660 px, about 1000 and 1600 layers, ~1700 support pillars) build
-# in about 53 s and 67 s and, with this file's read-back, take 93 s and 140 s on two shared
-# cores, over this file's budget: they run when DLPPREP_ALL_EXAMPLES=1 is set
-# (docs/build-plate.md gives their measured cost).
+# in about 36–53 s and 67 s and, with this file's read-back, take 93 s and 140 s on two shared
+# cores, over the suite's budget: they carry the `large` mark, which the default run deselects
+# (pyproject.toml) and CI runs as its own step (`python3 -m pytest -q -m large`, .ci/run);
+# docs/build-plate.md gives their measured cost.
 LARGE = {"vertebra-L2.yaml", "vertebra-L2-45.yaml"}
 EXAMPLE_JOBS = [
-    pytest.param(
-        p.name,
-        marks=pytest.mark.skipif(
-            p.name in LARGE and not os.environ.get("DLPPREP_ALL_EXAMPLES"),
-            reason="large example: set DLPPREP_ALL_EXAMPLES=1 (1.5–2.5 min each on two cores)",
-        ),
-    )
+    pytest.param(p.name, marks=[pytest.mark.large] if p.name in LARGE else [])
     for p in sorted(EXAMPLES.glob("*.yaml"))
 ]
 
