@@ -250,3 +250,23 @@ def test_worker_island_classes_equal_the_whole_window_classifier(tmp_path):
         seen += len(want)
     kinds = {i.kind for s in result.stats for i in s.classified}
     assert seen > 0 and "boundary-stub" in kinds
+
+
+def test_parallel_inspect_ends_its_readers_quietly(tmp_path, write_job):
+    """inspect (and simulate, which runs it) on enough layers to use the reader pool: the
+    readers end without a word when the pool closes (they used to print the parent's
+    SIGTERM handler's traceback)."""
+    job = write_job(
+        {
+            "name": "tall",
+            "printer": "envisiontec-perfactory-p3-mini-multilens",
+            "printer_overrides": {"projector": {"resolution_px": [120, 120]}},
+            "object": {"box": {"size_mm": [3, 3, 3]}},
+            "scaffold": {"pore_um": 900, "strut_um": 400},
+            "boundary": "prune",
+        }
+    )
+    out = tmp_path / "tall.zip"
+    run_cli("build", job, "-o", out, "-q", "--no-check", check=True)
+    r = run_cli("inspect", out, "--json")
+    assert r.returncode == 0 and "Traceback" not in r.stderr and r.stderr.strip() == "", r.stderr

@@ -8,6 +8,7 @@ back, a few hundred bytes a layer.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterator
@@ -21,13 +22,16 @@ from dlpprep.inspect.analysis import (
 )
 from dlpprep.inspect.parts import PartsMask
 from dlpprep.inspect.readers import Archive
+from dlpprep.safety import signals_blocked, worker_signals
 
 CHUNK_LAYERS = 24  # one extra decode per chunk: ~4 % more work for far fewer hand-offs
 _READER: tuple | None = None
 
 
 def _init(archive: Archive, threshold: int, min_support_px: int, parts) -> None:
+    """A reader process: SIGINT ignored (the parent decides), SIGTERM ends it quietly."""
     global _READER
+    worker_signals()
     _READER = (archive, threshold, min_support_px, parts)
 
 
@@ -71,9 +75,13 @@ def archive_layer_stats(
         return out
     chunks = [(a, min(n, a + CHUNK_LAYERS)) for a in range(0, n, CHUNK_LAYERS)]
     ctx = mp.get_context("fork")
-    with ctx.Pool(
-        jobs, initializer=_init, initargs=(archive, threshold, min_support_px, parts)
-    ) as pool:
+    with contextlib.ExitStack() as stack:  # leaving it (done, error, signal) ends the readers
+        with signals_blocked():  # readers start with signals held, then set their own
+            pool = stack.enter_context(
+                ctx.Pool(
+                    jobs, initializer=_init, initargs=(archive, threshold, min_support_px, parts)
+                )
+            )
         for part in pool.imap(_chunk, chunks):
             out += part
             if progress:
