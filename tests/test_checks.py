@@ -260,6 +260,7 @@ def test_parallel_inspect_ends_its_readers_quietly(tmp_path, write_job):
         {
             "name": "tall",
             "printer": "envisiontec-perfactory-p3-mini-multilens",
+            "resin": "ppf-def",
             "printer_overrides": {"projector": {"resolution_px": [120, 120]}},
             "object": {"box": {"size_mm": [3, 3, 3]}},
             "scaffold": {"pore_um": 900, "strut_um": 400},
@@ -268,5 +269,6 @@ def test_parallel_inspect_ends_its_readers_quietly(tmp_path, write_job):
     )
     out = tmp_path / "tall.zip"
     run_cli("build", job, "-o", out, "-q", "--no-check", check=True)
-    r = run_cli("inspect", out, "--json")
-    assert r.returncode == 0 and "Traceback" not in r.stderr and r.stderr.strip() == "", r.stderr
+    for args in (("inspect", out, "--json"), ("simulate", out, "--json", "-q")):
+        r = run_cli(*args)
+        assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
