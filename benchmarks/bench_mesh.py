@@ -57,7 +57,7 @@ def main() -> None:
 
     spec, base = load_job(a.job)
     job = resolve(spec, base)
-    setup = job.setup
+    setup = job.setup.part
     want = setup.shape.volume_mm3 * (1 - job.design.porosity)
     s = Slicer(setup)
     pl = setup.placement

@@ -115,10 +115,10 @@ def encode_floor(encoder, n: int, procs: int = 2) -> tuple[float, int]:
 
 
 def field_timings(job) -> dict:
-    s = Slicer(job.setup)
+    s = Slicer(job.setup.part)
     d = job.design
-    z = job.setup.layer_z(100)
-    a, b, c = job.setup.placement.layer_affine(z)
+    z = job.setup.part.layer_z(100)
+    a, b, c = job.setup.part.placement.layer_affine(z)
     xs = (np.arange(1920) + 0.5) * 0.05
     ys = (np.arange(1080) + 0.5) * 0.05
 
@@ -241,7 +241,7 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
     hk = (1.0, 2.0) if quick else (2.0, 6.0)
     k12 = slope(tmp, K12_JOB, "k12_", hk, "--no-check")
     spec, _ = parse_job(K12_JOB, tmp)
-    s = Slicer(resolve(spec, tmp).setup)
+    s = Slicer(resolve(spec, tmp).setup.part)
     for k in (3, 11, 19):  # 3 masks of 59 MB, laid out as PNG rows, encoded in turn
         m = s.layer(k)
         buf = np.zeros((m.shape[0], m.shape[1] + 1), dtype=np.uint8)
@@ -409,7 +409,7 @@ def main() -> None:
     out["build_binary_jobs1"] = e2e1
 
     # floors on the same masks (a sample of the job's layers, rendered once)
-    s = Slicer(job.setup)
+    s = Slicer(job.setup.part)
     n_floor = 60 if args.quick else 150
     _MASKS.extend(s.layer(k) for k in range(0, 600, 600 // n_floor))
     pil_rate, pil_bytes = encode_floor(_pillow, len(_MASKS))

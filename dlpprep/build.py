@@ -22,15 +22,12 @@ from typing import Any
 import numpy as np
 
 from dlpprep.design.architecture import Design
-from dlpprep.design.grading import make_grade, solve_scaffold
-from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
 from dlpprep.errors import JobError
 from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord, output_target
 from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
-from dlpprep.placement import orientation_matrix, place
-from dlpprep.plate import plate_setup, uses_plate
+from dlpprep.plate import PlateSetup, PlateSlicer, plate_setup
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
 from dlpprep.safety import (
     OutputError,
@@ -40,7 +37,7 @@ from dlpprep.safety import (
     signals_blocked,
     worker_signals,
 )
-from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup
+from dlpprep.slicer import Slicer
 
 MIN_FEATURE_PX = 3  # vendor guidance: features ≥ 3 × pixel
 
@@ -53,8 +50,8 @@ class ResolvedJob:
     base_dir: Path
     printer: PrinterProfile
     resin: ResinProfile | None
-    design: Design | None
-    setup: SliceSetup
+    design: Design | None  # the design every part shares, else None
+    setup: PlateSetup
     plan: ExposurePlan
     output: Path
     format: str
@@ -66,39 +63,17 @@ class ResolvedJob:
 
     def info(self) -> dict[str, Any]:
         """The job's record for dlpprep.json (no clock time, no absolute paths)."""
-        pl = self.setup.placement
+        setup = self.setup
+        plate, grade = setup.info(), setup.grade
         return {
             "job": self.spec.model_dump(mode="json"),
             "design": self.design.to_dict() if self.design else None,
-            "placement": pl.to_dict(),
-            "pixel_window": list(make_slicer(self.setup).window),
-            "antialias": self.setup.antialias,
-            **({"plate": self.setup.info()} if hasattr(self.setup, "info") else {}),
-            **(
-                {"grade": self.setup.grade.to_dict(self.design)}
-                if getattr(self.setup, "grade", None) is not None
-                else {}
-            ),
+            "placement": setup.placement.to_dict(),
+            "pixel_window": list(setup.slicer().window),
+            "antialias": setup.antialias,
+            **({"plate": plate} if plate is not None else {}),
+            **({"grade": grade.to_dict(self.design)} if grade is not None else {}),
         }
-
-
-def shape_from_spec(spec: JobSpec, base_dir: Path) -> Shape:
-    """The object of the job as something the slicer can sample."""
-    o = spec.object
-    kind = o.kind
-    if kind == "box":
-        return ImplicitShape(Box(tuple(o.box.size_mm)))
-    if kind == "sphere":
-        return ImplicitShape(Sphere(o.sphere.diameter_mm))
-    if kind == "cylinder":
-        return ImplicitShape(Cylinder(o.cylinder.diameter_mm, o.cylinder.height_mm))
-    if kind == "ellipsoid":
-        return ImplicitShape(Ellipsoid(tuple(o.ellipsoid.size_mm)))
-    try:
-        from dlpprep.design.mesh import load_mesh_shape
-    except ModuleNotFoundError as e:  # pragma: no cover - until mesh support lands
-        raise JobError("mesh objects are not supported by this build", field="object.mesh") from e
-    return load_mesh_shape(o.mesh, base_dir)
 
 
 def resolve(
@@ -107,49 +82,10 @@ def resolve(
     output: str | Path | None = None,
     fmt: str | None = None,
 ) -> ResolvedJob:
-    """Look up profiles, solve the design, place the part; every check before any slicing."""
+    """Look up profiles, solve the design, place the parts; every check before any slicing."""
     printer = load_printer(spec.printer, spec.printer_overrides or None, base_dir)
     resin = load_resin(spec.resin, base_dir=base_dir) if spec.resin else None
-    if uses_plate(spec):  # several parts, a pad, supports or boundary handling: dlpprep.plate
-        plate, design = plate_setup(spec, base_dir, printer)
-        return _finish_resolve(spec, base_dir, printer, resin, design, plate, output, fmt)
-    design = None
-    if spec.scaffold is not None:
-        design = solve_scaffold(spec.scaffold)
-    shape = shape_from_spec(spec, base_dir)
-    rotation = orientation_matrix(
-        spec.orientation if isinstance(spec.orientation, str) else spec.orientation.model_dump()
-    )
-    lo, hi = shape.bounds(rotation)
-    ix, iy = printer.image_extent_mm
-    area = (min(printer.build.area_mm[0], ix), min(printer.build.area_mm[1], iy))
-    placement = place(lo, hi, rotation, area, printer.build.max_height_mm, spec.position_mm)
-    layer_mm = spec.layer_um / 1000.0
-    sc = spec.scaffold
-    setup = SliceSetup(
-        printer=printer,
-        shape=shape,
-        placement=placement,
-        layer_mm=layer_mm,
-        design=design,
-        frame=sc.frame if sc else "part",
-        origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
-        skin_mm=sc.skin_um / 1000.0 if sc else 0.0,
-        skin_faces=tuple(sc.skin_faces) if sc else ("top", "bottom", "sides"),
-        antialias=spec.slicing.antialias,
-        supersample=spec.slicing.supersample,
-    )
-    if sc is not None and sc.grade is not None:  # C varies in space, N fixed by the design
-        p_lo, p_hi = shape.bounds(np.eye(3))
-        g = sc.grade
-        setup.grade = make_grade(
-            design, g.quantity, g.values, g.along, g.from_surface_mm, p_lo, p_hi
-        )
-    return _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt)
-
-
-def _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt) -> ResolvedJob:
-    """Exposure plan, format and output path: the same for one part and for a plate."""
+    setup, design = plate_setup(spec, base_dir, printer)  # every job is a plate
     e = spec.exposure
     plan = plan_for(
         printer,
@@ -157,9 +93,7 @@ def _finish_resolve(spec, base_dir, printer, resin, design, setup, output, fmt) 
         e.burn_in.layers if e.burn_in else None,
         e.burn_in.s if e.burn_in else None,
     )
-    notes: list[str] = []
-    if hasattr(setup, "burn_in_plan"):  # a plate's pad layers are burn-in layers
-        plan, notes = setup.burn_in_plan(plan)
+    plan, notes = setup.burn_in_plan(plan)  # a plate's pad layers are burn-in layers
     out, fmt = output_target(spec, base_dir, printer, output, fmt)
     check_layer_count(setup.layer_count)
     job = ResolvedJob(spec, base_dir, printer, resin, design, setup, plan, out, fmt)
@@ -224,6 +158,7 @@ _CHECK = False
 _BELOW: tuple[int, Any] | None = None  # (layer, its check state) for the next layer's islands
 _FRAME: tuple | None = None  # this worker's layer buffer and window views (_frame_views)
 _PARTS: Any = None  # a plate's dlpprep.inspect.parts.PartsMask, when checking
+_CLASSIFY = False  # classify islands here (a bare plate: _WORKER is its part's Slicer)
 
 
 @dataclass
@@ -240,9 +175,9 @@ def _thumb_step(printer: PrinterProfile, max_side: int = 400) -> int:
     return max(1, math.ceil(max(printer.resolution) / max_side))
 
 
-def make_slicer(setup):
-    """The renderer of a setup: a plate's own slicer, else the single-part :class:`Slicer`."""
-    return setup.slicer() if hasattr(setup, "slicer") else Slicer(setup)
+def make_slicer(setup: PlateSetup) -> Slicer | PlateSlicer:
+    """The renderer of a job's layers (:meth:`PlateSetup.slicer`)."""
+    return setup.slicer()
 
 
 def _reuse_freed_memory() -> None:
@@ -262,10 +197,11 @@ def _reuse_freed_memory() -> None:
         pass
 
 
-def _init_worker(setup: SliceSetup, step: int, check: bool = False, parts: Any = None) -> None:
-    global _WORKER, _THUMB_STEP, _CHECK, _BELOW, _FRAME, _PARTS
+def _init_worker(setup: PlateSetup, step: int, check: bool = False, parts: Any = None) -> None:
+    global _WORKER, _THUMB_STEP, _CHECK, _BELOW, _FRAME, _PARTS, _CLASSIFY
     _reuse_freed_memory()
-    _WORKER = make_slicer(setup)
+    _WORKER = setup.slicer()
+    _CLASSIFY = setup.bare  # a plate's islands are classified by its prepare pass
     _THUMB_STEP = step
     _CHECK = check
     _BELOW = None
@@ -293,7 +229,7 @@ def _frame_views() -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]
     return _FRAME
 
 
-def _init_pool_worker(setup: SliceSetup, step: int, check: bool, parts: Any) -> None:
+def _init_pool_worker(setup: PlateSetup, step: int, check: bool, parts: Any) -> None:
     """A worker's start: SIGINT ignored (the parent decides), SIGTERM ends it quietly."""
     worker_signals()
     _init_worker(setup, step, check, parts)
@@ -303,7 +239,7 @@ def _render(k: int) -> RenderedLayer:
     assert _WORKER is not None
     rows, win, image, off = _frame_views()
     win[...] = 0
-    if _WORKER.setup.antialias == "none" and hasattr(_WORKER, "binary_into"):
+    if _WORKER.setup.antialias == "none":
         _WORKER.binary_into(k, win)
     else:
         win[...] = _WORKER.window_mask(k)
@@ -361,7 +297,7 @@ def _check_layer(k: int, image: np.ndarray, off: tuple[int, int]):
         below = _BELOW[1]
     got: list = []
     st, state = layer_stats(image, below, first=k == 0, offset=off, shape=(h, w), island_pixels=got)
-    if st.islands and isinstance(_WORKER, Slicer):
+    if st.islands and _CLASSIFY:
         r0, r1, c0, c1 = _WORKER.window
         pr = _WORKER.setup.printer.projector
         rows, cols = got[0][0] - off[0], got[0][1] - off[1]  # image → window indices
@@ -456,13 +392,12 @@ def _near_wall(z: float, new: np.ndarray, env, env_prev, band: float, origin=(0,
 
 
 def render_layers(
-    setup: SliceSetup, jobs: int = 1, step: int = 8, check: bool = False, parts: Any = None
+    setup: PlateSetup, jobs: int = 1, step: int = 8, check: bool = False, parts: Any = None
 ) -> Iterator[RenderedLayer]:
     """Layers in order, rendered by ``jobs`` processes (1: in this process); with ``check``,
     each carries its print-readiness statistics (and, with ``parts``, a plate's parts')."""
     n = setup.layer_count
-    if hasattr(setup, "prepare"):  # a plate's sequential pass (prune, islands) before forking
-        setup.prepare()
+    setup.prepare()  # a plate's sequential pass (prune, stubs, islands) before forking
     if jobs <= 1 or n < 4:
         _init_worker(setup, step, check, parts)
         for k in range(n):
@@ -548,7 +483,7 @@ def build(
     writer = WRITERS[job.format](job.output, meta)
     try:
         parts = None
-        if check and hasattr(setup, "parts"):  # a plate: its parts apart from pad and pillars
+        if check and not setup.bare:  # a plate: its parts apart from pad and pillars
             from dlpprep.inspect.parts import PartsMask
 
             doc = {**meta.info, "printer": pr.model_dump(mode="json")}

@@ -172,12 +172,11 @@ def _print_summary(job, result, final) -> None:
             f"design: C = {d.level_constant:.4f}, N = {d.period_coefficient_per_mm / math.pi:.4f}π"
             f" rad/mm, cell {d.cell_size_mm:.3f} mm, porosity {d.porosity:.4f}"
         )
-    if getattr(job.setup, "grade", None) is not None:  # graded: the range achieved
+    if job.setup.grade is not None:  # graded: the range achieved
         from dlpprep.design.grading import summary_line
 
         lines.append(summary_line(job.setup.grade, job.design))
-    if hasattr(job.setup, "summary_lines"):  # a build plate: volumes, pruning, islands
-        lines += job.setup.summary_lines()
+    lines += job.setup.summary_lines()  # a build plate: volumes, pruning, islands
     for line in lines:
         err_console.print(line)
 

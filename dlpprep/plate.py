@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 
-from dlpprep.design import design_scaffold
 from dlpprep.design.architecture import Design
 from dlpprep.errors import PlacementError
 from dlpprep.exposure import ExposurePlan
@@ -33,7 +32,8 @@ from dlpprep.islands import (
     summary_lines,
 )
 from dlpprep.packing import Footprint, pack
-from dlpprep.placement import Placement, orientation_matrix, place
+from dlpprep.part import ResolvedPart, copy_setup, resolve_part
+from dlpprep.placement import Placement, place
 from dlpprep.profiles import PrinterProfile
 from dlpprep.slicer import ImplicitShape, Slicer, SliceSetup, frame_image
 from dlpprep.supports import SupportParams, Supports, plan_supports, stub_tip
@@ -50,10 +50,10 @@ def boundary_mode(b: Any) -> tuple[str, float]:
     return b.mode, b.skin_mm
 
 
-def uses_plate(spec: Any) -> bool:
-    """True when the job needs the plate (several parts, a pad, supports or boundary handling);
-    plain single-object jobs keep the single-part path unchanged."""
-    return (
+def _one_bare_part(spec: Any) -> bool:
+    """True for a job of one object with no pad, no supports and its walls kept as they are:
+    a plate of one part that renders exactly as that part (:attr:`PlateSetup.bare`)."""
+    return not (
         spec.parts is not None
         or spec.base is not None
         or (spec.supports is not None and spec.supports.enabled)
@@ -88,9 +88,36 @@ class PlateSetup:
     prepared: bool = False
 
     @property
+    def bare(self) -> bool:
+        """One part with no pad, no supports and its walls kept: the plate is that part alone,
+        rendered by the part's own :class:`Slicer` on its own window, islands classified as
+        each layer is rendered (nothing to plan in :meth:`prepare`)."""
+        p = self.parts[0]
+        return (
+            len(self.parts) == 1
+            and self.pad_layers == 0
+            and not self.pad_rects
+            and p.supports is None
+            and p.mode == "keep"
+        )
+
+    @property
+    def part(self) -> SliceSetup:
+        """The slice setup of the plate's only part (a job with ``object:``)."""
+        if len(self.parts) != 1:
+            raise ValueError(f"a plate of {len(self.parts)} parts has no single part")
+        return self.parts[0].setup
+
+    @property
+    def grade(self) -> Any:
+        """The grade (dlpprep.design.grading.Grade) the parts share, or None."""
+        grades = [p.setup.grade for p in self.parts]
+        return grades[0] if all(g is grades[0] for g in grades) else None
+
+    @property
     def skin_mm(self) -> float:
         """The largest scaffold skin of the parts (build.render_layers chunks layers by it)."""
-        return max(getattr(p.setup, "skin_mm", 0.0) for p in self.parts)
+        return max(p.setup.skin_mm for p in self.parts)
 
     @property
     def height_mm(self) -> float:
@@ -111,8 +138,9 @@ class PlateSetup:
         lo[2] = 0.0
         return Placement(np.eye(3), np.zeros(3), lo, hi)
 
-    def slicer(self) -> PlateSlicer:
-        return PlateSlicer(self)
+    def slicer(self) -> PlateSlicer | Slicer:
+        """The renderer of any layer: a bare plate's part slicer, else the plate's."""
+        return Slicer(self.parts[0].setup) if self.bare else PlateSlicer(self)
 
     def burn_in_plan(self, plan: ExposurePlan) -> tuple[ExposurePlan, list[str]]:
         """Pad layers are exposed as burn-in layers (where the firmware lets the job say so)."""
@@ -136,8 +164,8 @@ class PlateSetup:
 
     def prepare(self) -> None:
         """Prune (where asked), support stubs, find islands and measure volumes, one part
-        window at a time."""
-        if self.prepared:
+        window at a time (a bare plate has nothing to plan)."""
+        if self.prepared or self.bare:
             return
         sl = PlateSlicer(self, apply_removed=False)
         px, py = self.printer.pixel_pitch_mm
@@ -263,7 +291,10 @@ class PlateSetup:
         return tips
 
     def summary_lines(self) -> list[str]:
-        """Build-summary lines: parts, volumes, pruning and classified islands."""
+        """Build-summary lines: parts, volumes, pruning and classified islands (none for a bare
+        plate: its islands are reported by the build's checks)."""
+        if self.bare:
+            return []
         self.prepare()
         s = self.stats
         n_sup = sum(p["supports"] for p in s["parts"])
@@ -303,8 +334,11 @@ class PlateSetup:
             )
         return out
 
-    def info(self) -> dict[str, Any]:
-        """The plate's record for dlpprep.json."""
+    def info(self) -> dict[str, Any] | None:
+        """The plate's record for dlpprep.json (None for a bare plate: the job's own record
+        describes its one part)."""
+        if self.bare:
+            return None
         self.prepare()
         return {
             "parts": [
@@ -313,6 +347,11 @@ class PlateSetup:
                     "placement": p.setup.placement.to_dict(),
                     "boundary": p.mode,
                     "design": p.setup.design.to_dict() if p.setup.design else None,
+                    **(
+                        {"grade": p.setup.grade.to_dict(p.setup.design)}
+                        if p.setup.grade is not None
+                        else {}
+                    ),
                     "supports": p.supports.to_dict() if p.supports is not None else None,
                     "pixel_window": list(p.window),
                 }
@@ -475,6 +514,10 @@ class PlateSlicer:
         # the outward normal is +∇sdf: downward-facing where it has a negative z component
         return band & (nz < -math.sin(math.radians(self.setup.skin_angle_deg)))
 
+    def binary_into(self, k: int, out: np.ndarray) -> None:
+        """Layer k on the plate window written into ``out`` (uint8, window shape)."""
+        out[...] = self.window_mask(k)
+
     def part_mask(self, i: int, k: int) -> np.ndarray:
         return self.part_layers(i, k)["solid"]
 
@@ -616,20 +659,12 @@ def _lift(pl: Placement, dz: float) -> Placement:
 def plate_setup(
     spec: Any, base_dir: Path, printer: PrinterProfile
 ) -> tuple[PlateSetup, Design | None]:
-    """Place every copy of every part, plan supports and pads; every check before slicing."""
-    from dlpprep.job import PartSpec
-
+    """Every job's setup: place every copy of every part (a job with ``object:`` is a plate of
+    one part), plan supports and pads; every check before slicing. Returns the plate and the
+    design its parts share (None when they differ or have none)."""
     ix, iy = printer.image_extent_mm
     area = (min(printer.build.area_mm[0], ix), min(printer.build.area_mm[1], iy))
     layer_mm = spec.layer_um / 1000.0
-    entries = spec.parts or [
-        PartSpec(
-            object=spec.object,
-            scaffold=spec.scaffold,
-            orientation=spec.orientation,
-            position_mm=spec.position_mm,
-        )
-    ]
     base = spec.base
     sup = spec.supports if spec.supports is not None and spec.supports.enabled else None
     pad_layers = math.ceil(base.thickness_mm / layer_mm - 1e-9) if base else 0
@@ -637,30 +672,27 @@ def plate_setup(
     margin = base.margin_mm if base and not base.shared else 0.0
     top_mode = boundary_mode(spec.boundary)
 
-    resolved, footprints = _resolve_entries(entries, base_dir, margin)
-    if len(footprints) == 1 and footprints[0].centre_mm is None:
-        centres = [(area[0] / 2.0, area[1] / 2.0)]
-        if footprints[0].width_mm > area[0] or footprints[0].depth_mm > area[1]:
-            centres = pack(footprints, area, spec.packing.gap_mm)  # raises, naming it
-    else:
-        centres = pack(footprints, area, spec.packing.gap_mm)
-
+    resolved, footprints = _resolve_entries(spec, base_dir, margin)
+    centres = _centres(spec, footprints, area)
     parts: list[PlacedPart] = []
     pad_rects: list[Rect] = []
     it = iter(zip(footprints, centres, strict=True))
-    for e, _label, design, shape, rotation, lo, hi in resolved:
+    for part in resolved:
+        e = part.entry
         mode, skin_mm = boundary_mode(e.boundary) if e.boundary is not None else top_mode
         base_supports: Supports | None = None
         first: Placement | None = None
         for _c in range(e.copies):
             fp, centre = next(it)
-            pl = place(lo, hi, rotation, area, printer.build.max_height_mm - z0, centre)
+            pl = place(
+                part.lo, part.hi, part.rotation, area, printer.build.max_height_mm - z0, centre
+            )
             pl = _lift(pl, z0)
-            setup = _copy_setup(spec, printer, e, shape, pl, design)
+            setup = copy_setup(part, printer, pl, layer_mm, spec.slicing)
             supports = None
             if sup is not None:
                 if base_supports is None or setup.frame == "machine":  # machine: per copy
-                    supports = _plan(sup, shape, pl, pad_layers * layer_mm, layer_mm, setup)
+                    supports = _plan(sup, part.shape, pl, pad_layers * layer_mm, layer_mm, setup)
                     if base_supports is None:
                         base_supports, first = supports, pl
                 else:  # the lattice moves with the copy: the same contacts, translated
@@ -691,54 +723,55 @@ def plate_setup(
     return plate, common
 
 
-def _resolve_entries(entries, base_dir: Path, margin: float) -> tuple[list, list[Footprint]]:
-    """Design, shape, rotation and rotated bounds of each entry; one footprint per copy."""
-    from dlpprep.build import shape_from_spec  # the one place objects become shapes
+def _centres(spec: Any, footprints: list[Footprint], area) -> list:
+    """Each copy's footprint centre (mm), or None for "centred on the build area" (a single
+    part placed by :func:`~dlpprep.placement.place`, which names ``object`` when it does not
+    fit); a plate of several is packed, naming the part that does not fit."""
+    if _one_bare_part(spec):
+        return [footprints[0].centre_mm]
+    if len(footprints) == 1 and footprints[0].centre_mm is None:
+        fp = footprints[0]
+        if fp.width_mm <= area[0] and fp.depth_mm <= area[1]:
+            return [(area[0] / 2.0, area[1] / 2.0)]
+    return pack(footprints, area, spec.packing.gap_mm)  # raises, naming it
 
-    resolved = []
+
+def _entries(spec: Any) -> list[tuple[Any, str, str]]:
+    """(entry, label, field prefix) of each part: ``parts:``, or the job's own ``object:``."""
+    if spec.parts is None:
+        from dlpprep.job import PartSpec
+
+        e = PartSpec(
+            object=spec.object,
+            scaffold=spec.scaffold,
+            orientation=spec.orientation,
+            position_mm=spec.position_mm,
+        )
+        return [(e, f"part 1 ({spec.object.kind})", "scaffold")]
+    return [
+        (e, e.name or f"part {n + 1} ({e.object.kind})", f"parts.{n}.scaffold")
+        for n, e in enumerate(spec.parts)
+    ]
+
+
+def _resolve_entries(spec: Any, base_dir: Path, margin: float) -> tuple[list, list[Footprint]]:
+    """Each entry resolved (:func:`dlpprep.part.resolve_part`); one footprint per copy."""
+    resolved: list[ResolvedPart] = []
     footprints: list[Footprint] = []
-    for n, e in enumerate(entries):
-        design = None
-        if e.scaffold is not None:
-            sc = e.scaffold
-            design = design_scaffold(sc.type, sc.pore_um, sc.strut_um, sc.porosity, sc.method)
-        shape = shape_from_spec(e, base_dir)
-        o = e.orientation
-        rotation = orientation_matrix(o if isinstance(o, str) else o.model_dump())
-        lo, hi = shape.bounds(rotation)
-        label = e.name or f"part {n + 1} ({e.object.kind})"
-        resolved.append((e, label, design, shape, rotation, lo, hi))
-        for c in range(e.copies):
-            name = label if e.copies == 1 else f"{label} #{c + 1}"
+    for entry, label, prefix in _entries(spec):
+        part = resolve_part(entry, base_dir, label, prefix)
+        resolved.append(part)
+        copies = entry.copies
+        for c in range(copies):
             footprints.append(
                 Footprint(
-                    name,
-                    float(hi[0] - lo[0]) + 2 * margin,
-                    float(hi[1] - lo[1]) + 2 * margin,
-                    tuple(e.position_mm) if e.position_mm else None,
+                    label if copies == 1 else f"{label} #{c + 1}",
+                    float(part.hi[0] - part.lo[0]) + 2 * margin,
+                    float(part.hi[1] - part.lo[1]) + 2 * margin,
+                    tuple(entry.position_mm) if entry.position_mm else None,
                 )
             )
     return resolved, footprints
-
-
-def _copy_setup(spec, printer: PrinterProfile, e, shape, pl: Placement, design) -> SliceSetup:
-    """The single-part slice setup of one placed copy."""
-    sc = e.scaffold
-    skin = {}  # a scaffold's own skin (dlpprep.design.skin), where the job gives one
-    if sc is not None and getattr(sc, "skin_um", None):
-        skin = {"skin_mm": sc.skin_um / 1000.0, "skin_faces": tuple(sc.skin_faces)}
-    return SliceSetup(
-        printer=printer,
-        shape=shape,
-        placement=pl,
-        layer_mm=spec.layer_um / 1000.0,
-        design=design,
-        frame=sc.frame if sc else "part",
-        origin_mm=tuple(sc.origin_mm) if sc else (0.0, 0.0, 0.0),
-        antialias=spec.slicing.antialias,
-        supersample=spec.slicing.supersample,
-        **skin,
-    )
 
 
 def _plan(sup, shape, pl: Placement, z_base: float, layer_mm: float, setup) -> Supports:

@@ -217,7 +217,6 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
     from dlpprep.build import resolve
     from dlpprep.console import err_console
     from dlpprep.job import load_job
-    from dlpprep.slicer import SliceSetup
 
     fmt = FORMATS.get(output.suffix.lower())
     if fmt is None:
@@ -227,13 +226,13 @@ def preview(job_file, output, voxel_um, max_triangles, force, quiet) -> None:
     spec, base = load_job(job_file)
     output = _claim_mesh_output(output, spec, base, job_file)
     job = resolve(spec, base)
-    if not isinstance(job.setup, SliceSetup):
+    if not job.setup.bare:
         raise JobError(
             "preview meshes single-object jobs (object:), not plates (parts:)",
             field="parts",
             fix="preview each part from a job of its own",
         )
-    grid = PreviewGrid(job.setup, voxel_um / 1000.0)
+    grid = PreviewGrid(job.setup.part, voxel_um / 1000.0)
     nz, ny, nx = grid.shape
     expected = grid.estimate_triangles()
     err_console.print(

@@ -137,10 +137,10 @@ def test_sheet_field_in_the_slicer():
             }
         )
         job = resolve(spec, base)
-        s = Slicer(job.setup)
+        s = Slicer(job.setup.part)
         z = 1.23
         f = s.lattice_value(z, s.xs, s.ys)
-        a, b, c = job.setup.placement.layer_affine(z)
+        a, b, c = job.setup.part.placement.layer_affine(z)
         p = [a[k] * s.xs[None, :] + b[k] * s.ys[:, None] + c[k] for k in range(3)]
         g = job.design.poly.evaluate(*p, job.design.period_coefficient_per_mm)
         ref = apply_field(g, job.design.level_constant, job.design.field_form)

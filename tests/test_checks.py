@@ -234,17 +234,16 @@ def test_worker_island_classes_equal_the_whole_window_classifier(tmp_path):
 
     job = _cube45(tmp_path, mirror_x=True, size=(6, 6, 6))
     result = build(job, jobs=2, check=True)
-    sl = Slicer(job.setup)
-    band = 2.0 * max(sl.px, sl.py, job.setup.layer_mm)
+    setup = job.setup.part
+    sl = Slicer(setup)
+    band = 2.0 * max(sl.px, sl.py, setup.layer_mm)
     seen = 0
     for k in range(1, result.layers):
-        z = job.setup.layer_z(k)
+        z = setup.layer_z(k)
         cur, prev = sl.window_mask(k) >= 128, sl.window_mask(k - 1) >= 128
         env = sl.object_inside(z, sl.xs, sl.ys)
-        env_prev = sl.object_inside(job.setup.layer_z(k - 1), sl.xs, sl.ys)
-        sdf = np.broadcast_to(
-            job.setup.shape.layer_sdf(job.setup.placement, z, sl.xs, sl.ys), cur.shape
-        )
+        env_prev = sl.object_inside(setup.layer_z(k - 1), sl.xs, sl.ys)
+        sdf = np.broadcast_to(setup.shape.layer_sdf(setup.placement, z, sl.xs, sl.ys), cur.shape)
         want = classify_layer(k, cur, prev, env, env_prev, np.abs(sdf) <= band)
         assert result.stats[k].classified == want, k
         seen += len(want)

@@ -147,3 +147,30 @@ def test_pore_grade_keeps_the_inscribed_sphere_definition():
     assert a["pore_sphere_um"] == pytest.approx(600.0, rel=2e-3)
     assert b["pore_sphere_um"] == pytest.approx(900.0, rel=2e-3)
     assert a["pore_um"] != pytest.approx(600.0, rel=2e-2)  # the chord differs from the sphere
+
+
+def test_graded_scaffold_on_supports_and_a_pad_keeps_its_grade(write_job, tmp_path):
+    """A graded part on a pad and supports (the plate road) is graded as on its own: porosity
+    0.6 → 0.9 along z over the part's layers, measured in its footprint from the archive, the
+    grade's ends recorded in dlpprep.json's plate record, and the summary printed."""
+    job = _job(tmp_path, {"porosity": [0.6, 0.9], "along": "z"})
+    job["printer_overrides"] = small_printer(320, 320, 25.0)
+    job["base"] = {"thickness_mm": 0.3, "margin_mm": 1.0}
+    job["supports"] = {"enabled": True, "height_mm": 1.0}
+    b = run_cli("build", write_job(job), "-q", "-j", "2", "--no-check", check=True)
+    assert "grade: porosity 0.600 → 0.900 along z" in b.stderr
+    from dlpprep.inspect.readers import open_archive
+
+    arc = open_archive(tmp_path / "g.zip")
+    part = arc.dlpprep["plate"]["parts"][0]
+    assert part["grade"]["ends"] == arc.dlpprep["grade"]["ends"]
+    n, first = 160, 6 + 20  # the part's 8 mm: above the pad (6 layers) and 1 mm clearance
+    assert part["placement"]["bbox_min_mm"][2] == pytest.approx(first * 0.05)
+    layers = [arc.read_layer(k) >= 128 for k in range(first, first + n)]
+    assert part["placement"]["bbox_min_mm"][:2] == pytest.approx([2.0, 2.0])  # centred
+    box = np.s_[82:238, 82:238]  # inside the footprint, pixels 80..240 (mirrored alike)
+    por = np.array([1.0 - m[box].mean() for m in layers])
+    z = (np.arange(n) + 0.5) / n
+    slope, icpt = np.polyfit(z, por, 1)
+    assert icpt == pytest.approx(0.6, abs=0.04)
+    assert icpt + slope == pytest.approx(0.9, abs=0.04)

@@ -38,7 +38,7 @@ def _job(tmp_path: Path, obj: dict, **kw) -> dict:
 
 def _setup(tmp_path: Path, job: dict):
     spec, base = parse_job(job, tmp_path)
-    return resolve(spec, base).setup
+    return resolve(spec, base).setup.part
 
 
 def _layers(setup) -> np.ndarray:

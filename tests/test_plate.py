@@ -11,7 +11,8 @@ from scipy import ndimage
 
 from dlpprep.build import resolve
 from dlpprep.job import parse_job
-from dlpprep.slicer import SliceSetup
+from dlpprep.plate import PlateSetup
+from dlpprep.slicer import Slicer, SliceSetup
 
 from .conftest import run_cli
 
@@ -119,7 +120,7 @@ def test_plate_that_does_not_fit_names_the_parts(tmp_path):
     assert not (tmp_path / "many.zip").exists()
 
 
-def test_single_object_jobs_keep_the_single_part_path(tmp_path):
+def test_a_single_object_job_is_a_bare_plate_of_one_part(tmp_path):
     spec, base = parse_job(
         {
             "name": "one",
@@ -128,7 +129,10 @@ def test_single_object_jobs_keep_the_single_part_path(tmp_path):
         },
         tmp_path,
     )
-    assert isinstance(resolve(spec, base).setup, SliceSetup)
+    plate = resolve(spec, base).setup
+    assert isinstance(plate, PlateSetup) and plate.bare and len(plate.parts) == 1
+    assert isinstance(plate.part, SliceSetup)
+    assert isinstance(plate.slicer(), Slicer)  # rendered by the part's own slicer
 
 
 @pytest.mark.parametrize(

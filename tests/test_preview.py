@@ -100,7 +100,7 @@ def test_preview_of_mesh_object_with_skin_is_solid_near_the_surface(tmp_path):
         ),
         tmp_path,
     )
-    grid = PreviewGrid(resolve(spec, base).setup, 0.1)
+    grid = PreviewGrid(resolve(spec, base).setup.part, 0.1)
     mesh = grid.mesh()
     assert mesh.is_watertight
     # with a skin, the preview encloses most of the object's volume near its surface

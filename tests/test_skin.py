@@ -86,7 +86,7 @@ def test_streamed_skin_equals_full_3d_distance_transform(faces):
 
 def _build_layers(tmp_path: Path, job: dict):
     spec, base = parse_job(job, tmp_path)
-    setup = resolve(spec, base).setup
+    setup = resolve(spec, base).setup.part
     s = Slicer(setup)
     solid = np.stack([s.window_mask(k) > 0 for k in range(setup.layer_count)])
     inside = np.stack(

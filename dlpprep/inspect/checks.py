@@ -25,7 +25,7 @@ def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
         resin=job.resin,
         irradiance_mw_dm2=job.printer.light.irradiance_mw_dm2,
         feature_band=True,
-        stats=getattr(result, "stats", None),
+        stats=result.stats,
     )
     issues = list(res.issues)
     slow = job.plan.firmware_slow_layers
@@ -64,7 +64,7 @@ def post_build_report(job: Any, result: Any, console: Console) -> list[str]:
                 f"{r.cure_depth_um - ex.layer_um:+.0f} µm (needs ≥ "
                 f"{ex.layer_um * ex.overcure_margin:.0f} µm)"
             )
-    classified = [i for st in (getattr(result, "stats", None) or []) for i in st.classified]
+    classified = [i for st in (result.stats or []) for i in st.classified]
     if classified:  # a single part: the islands' classes from the object's envelope
         from dlpprep.islands import summary_lines
 
