@@ -147,6 +147,9 @@ def test_pore_grade_keeps_the_inscribed_sphere_definition():
     assert a["pore_sphere_um"] == pytest.approx(600.0, rel=2e-3)
     assert b["pore_sphere_um"] == pytest.approx(900.0, rel=2e-3)
     assert a["pore_um"] != pytest.approx(600.0, rel=2e-2)  # the chord differs from the sphere
+    from dlpprep.design.grading import summary_line
+
+    assert "pore (inscribed sphere) 600 → 900 µm ([111] chord" in summary_line(g, d)
 
 
 def test_graded_scaffold_on_supports_and_a_pad_keeps_its_grade(write_job, tmp_path):

@@ -184,8 +184,14 @@ def summary_line(grade: Grade, design: Design) -> str:
         if "along" in d
         else f"over {d['from_surface_mm']:g} mm from the surface"
     )
+    pore = f"pore {a['pore_um']:.0f} → {b['pore_um']:.0f} µm"
+    if "pore_sphere_um" in a:  # the job's pore is the inscribed sphere; the chord alongside
+        pore = (
+            f"pore (inscribed sphere) {a['pore_sphere_um']:.0f} → {b['pore_sphere_um']:.0f} µm "
+            f"([111] chord {a['pore_um']:.0f} → {b['pore_um']:.0f} µm)"
+        )
     return (
-        f"grade: porosity {a['porosity']:.3f} → {b['porosity']:.3f} {where}; pore "
-        f"{a['pore_um']:.0f} → {b['pore_um']:.0f} µm, strut {a['strut_um']:.0f} → "
-        f"{b['strut_um']:.0f} µm, C {a['level_constant']:.4f} → {b['level_constant']:.4f}"
+        f"grade: porosity {a['porosity']:.3f} → {b['porosity']:.3f} {where}; {pore}, strut "
+        f"{a['strut_um']:.0f} → {b['strut_um']:.0f} µm, C {a['level_constant']:.4f} → "
+        f"{b['level_constant']:.4f}"
     )
