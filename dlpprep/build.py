@@ -464,7 +464,6 @@ def build(
     n = setup.layer_count
     asked = jobs or job.spec.slicing.jobs
     jobs = asked or processes_that_fit(pr.resolution, os.cpu_count() or 1)
-    step = _thumb_step(pr)
     meta = ArchiveMeta(
         name=job.spec.name,
         printer=pr,
@@ -474,13 +473,9 @@ def build(
         resin_name=job.resin.name if job.resin else None,
         info=job.info(),
     )
-    px, py = pr.pixel_pitch_mm
-    voxel = px * py * setup.layer_mm
-    records: list[LayerRecord] = []
-    stats: list[Any] = []
-    height_map: np.ndarray | None = None
     check_frame(pr.resolution, "--jobs", processes=min(jobs, max(1, n)))  # before allocating
     writer = WRITERS[job.format](job.output, meta)
+    layers: Iterator[RenderedLayer] | None = None  # the workers, once started
     try:
         parts = None
         if check and not setup.bare:  # a plate: its parts apart from pad and pillars
@@ -488,22 +483,10 @@ def build(
 
             doc = {**meta.info, "printer": pr.model_dump(mode="json")}
             parts = PartsMask.from_doc(doc, setup.layer_mm)
-        layers = render_layers(setup, jobs, step, check, parts)
-        for r in compensated(job, layers):
-            writer.add_layer(r.index, r.png)
-            if check:
-                stats.append(r.stats)
-            records.append(
-                LayerRecord(
-                    r.index, setup.layer_z(r.index), job.plan.time_s(r.index), r.solid_px, r.sha256
-                )
-            )
-            if height_map is None:
-                height_map = np.full(r.top.shape, -1, dtype=np.int32)
-            height_map[r.top] = r.index
-            if progress:
-                progress(r.index + 1, n)
-        volume = sum(r.solid_px for r in records) * voxel
+        layers = render_layers(setup, jobs, _thumb_step(pr), check, parts)
+        records, stats, height_map = _write_layers(job, writer, compensated(job, layers), progress)
+        px, py = pr.pixel_pitch_mm
+        volume = sum(r.solid_px for r in records) * px * py * setup.layer_mm
         totals = ArchiveTotals(
             volume_mm3=volume,
             print_time_s=estimate_print_time_s(pr, job.plan, n),
@@ -512,7 +495,8 @@ def build(
         )
         path = writer.finish(totals)
     except BaseException as e:
-        layers.close()  # stop the workers before the temporary goes
+        if layers is not None:
+            layers.close()  # stop the workers before the temporary goes
         writer.abort()
         if isinstance(e, OSError):  # disk full, folder removed, quota: one line, no traceback
             raise OutputError(
@@ -522,15 +506,32 @@ def build(
             ) from None
         raise
     finally:
-        layers.close()
+        if layers is not None:
+            layers.close()
     size = path.stat().st_size if path.is_file() else sum(f.stat().st_size for f in path.iterdir())
+    seconds = time.perf_counter() - t0
     return BuildResult(
-        path,
-        n,
-        size,
-        time.perf_counter() - t0,
-        volume,
-        totals.print_time_s,
-        records,
-        stats if check else None,
+        path, n, size, seconds, volume, totals.print_time_s, records, stats if check else None
     )
+
+
+def _write_layers(
+    job: ResolvedJob, writer: Any, layers: Iterator[RenderedLayer], progress
+) -> tuple[list[LayerRecord], list[Any], np.ndarray]:
+    """Each rendered layer into the archive, in order: the layer records, the workers' check
+    statistics and the top view's height map (index of the highest solid layer, −1 none)."""
+    setup = job.setup
+    records: list[LayerRecord] = []
+    stats: list[Any] = []
+    height_map: np.ndarray | None = None
+    for r in layers:
+        writer.add_layer(r.index, r.png)
+        stats.append(r.stats)
+        z, t = setup.layer_z(r.index), job.plan.time_s(r.index)
+        records.append(LayerRecord(r.index, z, t, r.solid_px, r.sha256))
+        if height_map is None:
+            height_map = np.full(r.top.shape, -1, dtype=np.int32)
+        height_map[r.top] = r.index
+        if progress:
+            progress(r.index + 1, setup.layer_count)
+    return records, stats, height_map
