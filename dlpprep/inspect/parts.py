@@ -89,18 +89,46 @@ class PartsMask:
             return None
         r0, r1, c0, c1 = p.rect
         crop = np.array(img[r0:r1, c0:c1])
-        rad = self.pillar_radius_px
-        for pr, pc, top in p.pillars:
-            if z > top + self.tip_reach_mm:
-                continue
-            a, b = max(r0, math.floor(pr - rad)), min(r1, math.ceil(pr + rad) + 1)
-            e, f = max(c0, math.floor(pc - rad)), min(c1, math.ceil(pc + rad) + 1)
-            if a >= b or e >= f:
-                continue
-            rr = (np.arange(a, b) + 0.5 - pr)[:, None]
-            cc = (np.arange(e, f) + 0.5 - pc)[None, :]
-            crop[a - r0 : b - r0, e - c0 : f - c0][rr * rr + cc * cc <= rad * rad] = 0
+        gone = self._cleared(i, z)
+        if gone is not None:
+            crop.ravel()[gone] = 0
         return crop
+
+    def _cleared(self, i: int, z: float) -> np.ndarray | None:
+        """Flat indices (in part i's box) of the pillar footprints still standing at height z:
+        the pillars whose top + tip reach is at or above z. Each pillar's disc is computed once
+        and each set of standing pillars joined once (per process: the set changes only where
+        z passes a pillar's top)."""
+        p = self.parts[i]
+        if not p.pillars:
+            return None
+        cache = self.__dict__.setdefault("_cache", {})  # not a field: eq, hash, repr ignore it
+        if ("discs", i) not in cache:
+            tops = np.array([t for _, _, t in p.pillars], dtype=float) + self.tip_reach_mm
+            cache[("discs", i)] = (tops, [self._disc(p, pr, pc) for pr, pc, _ in p.pillars])
+        tops, discs = cache[("discs", i)]
+        standing = np.flatnonzero(z <= tops)
+        key = ("set", i, standing.tobytes())
+        if key not in cache:
+            for old in [k for k in cache if k[0] == "set" and k[1] == i]:
+                del cache[old]  # z only rises: an earlier set is not asked for again
+            got = [discs[j] for j in standing if discs[j].size]
+            cache[key] = np.concatenate(got) if got else None
+        return cache[key]
+
+    def _disc(self, p: PartBox, pr: float, pc: float) -> np.ndarray:
+        """Flat indices in ``p``'s box of the pixels whose centre lies within
+        ``pillar_radius_px`` of the pillar centre (row ``pr``, col ``pc``, image px)."""
+        r0, r1, c0, c1 = p.rect
+        rad = self.pillar_radius_px
+        a, b = max(r0, math.floor(pr - rad)), min(r1, math.ceil(pr + rad) + 1)
+        e, f = max(c0, math.floor(pc - rad)), min(c1, math.ceil(pc + rad) + 1)
+        if a >= b or e >= f:
+            return np.zeros(0, dtype=np.intp)
+        rr = (np.arange(a, b) + 0.5 - pr)[:, None]
+        cc = (np.arange(e, f) + 0.5 - pc)[None, :]
+        ii, jj = np.nonzero(rr * rr + cc * cc <= rad * rad)
+        return (ii + (a - r0)) * (c1 - c0) + (jj + (e - c0))
 
     def masked_layers(self, layers, i: int, start: int = 0):
         """``layers`` (full images from layer ``start`` on) with everything but part i zeroed."""
