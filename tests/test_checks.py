@@ -8,6 +8,7 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -133,20 +134,31 @@ def _flood_islands(solid: np.ndarray, below: np.ndarray) -> list[tuple[int, tupl
     return out
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(
-    st.integers(4, 14),
-    st.integers(4, 14),
+    st.integers(1, 16),
+    st.integers(1, 16),
     st.integers(0, 2**32 - 1),
-    st.floats(0.1, 0.7),
+    st.floats(0.05, 0.8),
+    st.floats(0.0, 0.8),
 )
-def test_islands_equal_a_flood_fill(h, w, seed, density):
+def test_islands_equal_a_flood_fill(h, w, seed, density, below_density):
+    """Same islands, same sizes and centroids, in the same order (raster order of each
+    island's first pixel); the pixels handed back group exactly the islands' pixels."""
     rng = np.random.default_rng(seed)
     solid = rng.random((h, w)) < density
-    below = rng.random((h, w)) < density
-    got = sorted((n, (round(x, 9), round(y, 9))) for n, (x, y) in islands(solid, below))
-    ref = sorted((n, (round(x, 9), round(y, 9))) for n, (x, y) in _flood_islands(solid, below))
+    below = rng.random((h, w)) < below_density
+    pixels: list = []
+    got = [(n, (round(x, 9), round(y, 9))) for n, (x, y) in islands(solid, below, 1, pixels)]
+    ref = [(n, (round(x, 9), round(y, 9))) for n, (x, y) in _flood_islands(solid, below)]
     assert got == ref
+    if ref:
+        idx, ids = pixels[0]
+        assert len(idx) == sum(n for n, _ in ref) and len(np.unique(ids)) == len(ref)
+        lab, _ = ndimage.label(solid, structure=np.ones((3, 3), dtype=bool))
+        for i in np.unique(ids):  # one number: one whole component of the layer
+            comp = np.flatnonzero(lab.ravel() == lab.ravel()[idx[ids == i][0]])
+            assert np.array_equal(np.sort(idx[ids == i]), comp)
 
 
 def test_solid_cylinder_gets_no_pore_warning(tmp_path):

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
 EIGHT = np.ones((3, 3), dtype=bool)  # 8-connectivity, as UVtools' contour-based detection
@@ -78,10 +80,13 @@ def islands(
     pixels: list | None = None,
 ) -> list[tuple[int, tuple[float, float]]]:
     """Connected components (8-connected) of ``solid`` resting on fewer than ``min_support_px``
-    solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y)).
-    ``pixels``, if given, receives the flat indices of the islands' pixels and their labels."""
+    solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y)), in the
+    raster order of each island's first pixel. ``pixels``, if given, receives the flat indices
+    of the islands' pixels and a component number for each (same number, same island)."""
     if below is None or not solid.any():
         return []
+    if min_support_px <= 1:
+        return _islands_from_new(solid, below, pixels)
     lab, n = ndimage.label(solid, structure=EIGHT)
     if n == 0:
         return []
@@ -89,21 +94,71 @@ def islands(
     floating = np.flatnonzero(support[1:] < min_support_px) + 1
     if floating.size == 0:
         return []
-    # a floating component's pixels all lie over void of the layer below: only those pixels
-    # (few, on a printable layer) are gathered for the sizes and centroids
     is_float = np.zeros(n + 1, dtype=bool)
     is_float[floating] = True
-    idx = np.flatnonzero(solid & ~below) if min_support_px <= 1 else np.flatnonzero(solid)
+    idx = np.flatnonzero(solid)
     ids = lab.ravel()[idx]
     keep = is_float[ids]
-    idx, ids = idx[keep], ids[keep]
-    size = np.bincount(ids, minlength=n + 1)
+    return _sized(idx[keep], ids[keep], floating, solid.shape[1], pixels)
+
+
+_NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+
+
+def _islands_from_new(solid: np.ndarray, below: np.ndarray, pixels: list | None) -> list:
+    """Islands with one supporting pixel enough, found from the *new* pixels alone.
+
+    An island has no pixel over solid below, so it lies in ``new = solid & ~below``, and it is
+    a whole component of ``new``; a component of ``new`` is an island exactly when none of its
+    pixels has an 8-neighbour that is solid over solid (a held pixel of its component). So
+    only the new pixels — a few percent of a printable layer — are joined, as a graph of
+    8-neighbour pairs found by binary search in their sorted indices (scipy's
+    connected_components), instead of labelling the whole window (whose scan costs ~5 ns a
+    pixel whatever the solid). tests/test_checks.py compares it with full labelling."""
+    h, w = solid.shape
+    idx = np.flatnonzero(np.greater(solid, below))  # solid and not below, ascending
+    if idx.size == 0:
+        return []
+    s, b = solid.ravel(), below.ravel()
+    r, c = np.divmod(idx, w)
+    held = np.zeros(idx.size, dtype=bool)
+    src, dst = [], []
+    for dr, dc in _NEIGHBOURS:
+        at = np.flatnonzero((r + dr >= 0) & (r + dr < h) & (c + dc >= 0) & (c + dc < w))
+        q = idx[at] + (dr * w + dc)
+        on, under = s[q], b[q]
+        held[at[on & under]] = True  # touches a pixel that rests on the layer below
+        if (dr, dc) > (0, 0):  # each pair once: towards the later pixel
+            later = on & ~under
+            src.append(at[later])
+            dst.append(np.searchsorted(idx, q[later]))
+    n = idx.size
+    src, dst = np.concatenate(src), np.concatenate(dst)
+    graph = coo_matrix((np.ones(src.size, dtype=np.int8), (src, dst)), shape=(n, n))
+    count, lab = connected_components(graph, directed=False)
+    bad = np.zeros(count, dtype=bool)
+    bad[lab[held]] = True
+    keep = ~bad[lab]
+    if not keep.any():
+        return []
+    idx, ids = idx[keep], lab[keep]
+    found, first = np.unique(ids, return_index=True)
+    rank = np.zeros(count, dtype=np.int64)  # numbered by first pixel, as a raster labelling
+    rank[found[np.argsort(first)]] = np.arange(1, found.size + 1)
+    return _sized(idx, rank[ids], np.arange(1, found.size + 1), w, pixels)
+
+
+def _sized(idx: np.ndarray, ids: np.ndarray, which: np.ndarray, w: int, pixels: list | None):
+    """(pixels, centroid (x, y)) of components ``which`` from their pixels' flat indices
+    ``idx`` (row width ``w``) and component numbers ``ids``."""
+    m = int(which.max()) + 1
+    size = np.bincount(ids, minlength=m)
     if pixels is not None:
         pixels.append((idx, ids))
-    rows, cols = np.divmod(idx, solid.shape[1])
-    sy = np.bincount(ids, weights=rows + 0.5, minlength=n + 1)
-    sx = np.bincount(ids, weights=cols + 0.5, minlength=n + 1)
-    return [(int(size[i]), (float(sx[i] / size[i]), float(sy[i] / size[i]))) for i in floating]
+    rows, cols = np.divmod(idx, w)
+    sy = np.bincount(ids, weights=rows + 0.5, minlength=m)
+    sx = np.bincount(ids, weights=cols + 0.5, minlength=m)
+    return [(int(size[i]), (float(sx[i] / size[i]), float(sy[i] / size[i]))) for i in which]
 
 
 def block_mean(img: np.ndarray, f: int) -> np.ndarray:
