@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dlpprep.export.sl1 import CONFIG_KEYS
+from dlpprep.export.sl1 import CONFIG_KEYS, parse_ini
+from dlpprep.exposure import sl1_exposures
 from dlpprep.inspect import open_archive
-from dlpprep.inspect.readers import parse_ini, sl1_exposures
 from tests.conftest import run_cli
 
 PRUSA_INI = Path("/usr/share/PrusaSlicer/profiles/PrusaResearch.ini")

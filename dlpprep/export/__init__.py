@@ -1,37 +1,83 @@
-"""Archive writers, one module per format behind one registry (as trimesh's ``exchange/``)."""
+"""Archive formats: one module per format, one registry (as trimesh's ``exchange/``).
+
+Each format is one line of :data:`FORMATS`: its name, the file extensions that name it (the
+first is the one written; none for a folder), whether it is a file or a folder, and the module
+that owns it. That module provides ``WRITER`` (an :class:`ArchiveWriter` subclass), ``read(path)
+-> Archive`` and ``detect(names, folder) -> bool``; it is imported only when its code is used,
+so the job schema and the CLI read the names here without loading numpy or any writer.
+Everything that lists formats (job schema, profiles, ``--format`` choices, inspect's detection,
+error messages) reads this table.
+"""
 
 from __future__ import annotations
 
+import importlib
 import os
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 from dlpprep.errors import JobError
-from dlpprep.export.chitubox import ChituboxZipWriter
-from dlpprep.export.common import ArchiveMeta, ArchiveTotals, ArchiveWriter, LayerRecord
-from dlpprep.export.folder import PngFolderWriter
 from dlpprep.safety import safe_file_stem
 
-WRITERS: dict[str, type[ArchiveWriter]] = {
-    "zip": ChituboxZipWriter,
-    "png": PngFolderWriter,
+if TYPE_CHECKING:
+    from dlpprep.export.common import ArchiveWriter
+    from dlpprep.export.reading import Archive
+
+
+@dataclass(frozen=True)
+class Format:
+    """One archive format: ``name``, ``suffixes`` (written: the first), ``kind`` and the
+    ``module`` holding its ``WRITER``, ``read`` and ``detect``."""
+
+    name: str
+    suffixes: tuple[str, ...]
+    kind: Literal["archive", "folder"]
+    module: str
+
+    @property
+    def suffix(self) -> str:
+        """The extension written (``""`` for a folder)."""
+        return self.suffixes[0] if self.suffixes else ""
+
+    def _code(self) -> Any:
+        return importlib.import_module(self.module)
+
+    @property
+    def writer(self) -> type[ArchiveWriter]:
+        return self._code().WRITER
+
+    @property
+    def read(self) -> Callable[[Path], Archive]:
+        return self._code().read
+
+    def detect(self, names: set[str], folder: bool) -> bool:
+        """Whether a zip (or folder) with entries ``names`` is this format."""
+        return self._code().detect(names, folder)
+
+
+FORMATS: dict[str, Format] = {
+    f.name: f
+    for f in (
+        Format("zip", (".zip",), "archive", "dlpprep.export.chitubox"),
+        Format("sl1", (".sl1", ".sl1s"), "archive", "dlpprep.export.sl1"),
+        Format("png", (), "folder", "dlpprep.export.folder"),
+    )
 }
+FORMAT_NAMES: tuple[str, ...] = tuple(FORMATS)
+# file extensions that name a format; a folder format has none
+EXTENSIONS: dict[str, str] = {s: f.name for f in FORMATS.values() for s in f.suffixes}
 
-try:  # the SL1 writer lives in its own module
-    from dlpprep.export.sl1 import Sl1Writer
 
-    WRITERS["sl1"] = Sl1Writer
-except ModuleNotFoundError as _e:  # pragma: no cover - until the module exists
-    if _e.name != "dlpprep.export.sl1":
-        raise
-
-# file extensions that name a format; a PNG folder has none of these
-EXTENSIONS: dict[str, str] = {".zip": "zip", ".sl1": "sl1", ".sl1s": "sl1"}
+def format_list(names: tuple[str, ...] = FORMAT_NAMES) -> str:
+    """``zip, sl1 or png``: formats for a message."""
+    return ", ".join(names[:-1]) + " or " + names[-1] if len(names) > 1 else "".join(names)
 
 
 def output_kind(fmt: str) -> str:
-    """``"folder"`` for the PNG folder, ``"archive"`` for the zip formats."""
-    return "folder" if fmt == "png" else "archive"
+    """``"folder"`` for a folder format, ``"archive"`` for the zip formats."""
+    return FORMATS[fmt].kind
 
 
 def format_for_path(path: Path | None, fmt: str | None, default: str, field: str) -> str:
@@ -39,24 +85,28 @@ def format_for_path(path: Path | None, fmt: str | None, default: str, field: str
 
     A format that contradicts the extension, or an extension that names no format, is refused.
     """
-    if fmt is not None and fmt not in WRITERS:
-        raise JobError(f"unknown format '{fmt}'", field="output.format", fix=_choices())
+    if fmt is not None and fmt not in FORMATS:
+        raise JobError(
+            f"unknown format '{fmt}'", field="output.format", fix="choose " + format_list()
+        )
     if path is None:
         return fmt or default
     ext = path.suffix.lower()
     implied = EXTENSIONS.get(ext)
-    if implied is None and ext and (fmt or default) != "png":
+    if implied is None and ext and FORMATS[fmt or default].kind != "folder":
+        folders = tuple(f.name for f in FORMATS.values() if f.kind == "folder")
         raise JobError(
             f"extension '{path.suffix}' of {path.name} names no archive format",
             field=field,
-            fix="end the path in .zip or .sl1, or use a folder name with output.format png",
+            fix=f"end the path in {format_list(tuple(EXTENSIONS))}, or use a folder name with "
+            f"output.format {format_list(folders)}",
         )
     chosen = fmt or implied or default
     if implied is not None and chosen != implied:
         raise JobError(
             f"format {chosen} contradicts the extension of {path.name} ({implied})",
             field=field,
-            fix=f"end the path in {WRITERS[chosen].suffix or 'no extension (a folder)'} "
+            fix=f"end the path in {FORMATS[chosen].suffix or 'no extension (a folder)'} "
             f"or choose format {implied}",
         )
     return chosen
@@ -65,7 +115,7 @@ def format_for_path(path: Path | None, fmt: str | None, default: str, field: str
 def with_suffix_for(path: Path, fmt: str, suffix: str | None = None) -> Path:
     """``path`` with the format's extension (or ``suffix``, the printer's own, e.g. ``.sl1s``)
     added when it has none (``part`` → ``part.zip``)."""
-    suffix = WRITERS[fmt].suffix if suffix is None else suffix
+    suffix = FORMATS[fmt].suffix if suffix is None else suffix
     return path.with_name(path.name + suffix) if suffix and not path.suffix else path
 
 
@@ -82,32 +132,45 @@ def output_target(
     else:
         out, where = None, "name"
     fmt = format_for_path(out, fmt or spec.output.format, printer.archive_format, where)
-    if out is not None and fmt != "png":
+    if out is not None and FORMATS[fmt].kind != "folder":
         raw = str(output if output is not None else spec.output.path)
         if raw.endswith(("/", os.sep)) or out.name in ("", ".", "..") or out.is_dir():
             raise JobError(
                 f"{raw or repr(raw)} names a folder, not a {fmt} file",
                 field=where,
-                fix=f"give a file name such as part{WRITERS[fmt].suffix}",
+                fix=f"give a file name such as part{FORMATS[fmt].suffix}",
             )
-    suffix = printer.suffix_for(fmt, WRITERS[fmt].suffix)  # the profile owns its extension
+    suffix = printer.suffix_for(fmt, FORMATS[fmt].suffix)  # the profile owns its extension
     if out is None:
         return Path.cwd() / (safe_file_stem(spec.name) + suffix), fmt
     return with_suffix_for(out, fmt, suffix), fmt
 
 
-def _choices() -> str:
-    return "choose one of " + ", ".join(sorted(WRITERS))
+# what `from dlpprep.export import …` has always given, loaded on first use (the writers pull
+# in numpy and the profiles, which themselves read FORMATS)
+_COMMON = ("ArchiveMeta", "ArchiveTotals", "ArchiveWriter", "LayerRecord")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _COMMON:
+        return getattr(importlib.import_module("dlpprep.export.common"), name)
+    if name == "WRITERS":
+        return {f.name: f.writer for f in FORMATS.values()}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = [
     "EXTENSIONS",
+    "FORMATS",
+    "FORMAT_NAMES",
     "WRITERS",
     "ArchiveMeta",
     "ArchiveTotals",
     "ArchiveWriter",
+    "Format",
     "LayerRecord",
     "format_for_path",
+    "format_list",
     "output_kind",
     "output_target",
     "with_suffix_for",

@@ -10,12 +10,25 @@ As UVtools reads it (``ChituboxZipFile.DecodeInternally``): every line starting 
 split on ``:`` and the second piece kept, so no header value holds a ``:``
 (:func:`header_text`); ``antiAliasLevel`` (1–16) says how many grey levels the layers use; the
 two previews are ``preview.png`` (954 × 850) and ``preview_cropping.png`` (168 × 150).
+
+This module owns the format: the writer, the one ``run.gcode`` parser
+(:func:`parse_run_gcode`, which ``inspect`` and the printer driver both use) and the reader
+(:func:`read`), which takes everything from ``run.gcode`` and the layer PNGs, never from
+``dlpprep.json``.
 """
 
 from __future__ import annotations
 
+import math
+import re
 import unicodedata
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
 
+import numpy as np
+
+from dlpprep.errors import ArchiveError
 from dlpprep.export.common import (
     ArchiveMeta,
     ArchiveTotals,
@@ -23,7 +36,20 @@ from dlpprep.export.common import (
     dlpprep_json,
     fmt_num,
 )
+from dlpprep.export.reading import (
+    MAX_LAYERS,
+    MAX_MEMBER_BYTES,
+    MAX_TEXT_BYTES,
+    Archive,
+    as_text,
+    decode_layer,
+    dlpprep_doc,
+    header_num,
+    open_zip,
+    read_member,
+)
 from dlpprep.export.sl1 import thumbnail
+from dlpprep.safety import MAX_SIDE_PX
 
 HEADER_KEYS = (
     "fileName",
@@ -85,7 +111,6 @@ def layer_name(index: int) -> str:
 
 class ChituboxZipWriter(ArchiveWriter):
     format = "zip"
-    suffix = ".zip"
 
     def add_layer(self, index: int, png: bytes) -> None:
         self.zip.add(layer_name(index), png, compress=False)
@@ -95,6 +120,9 @@ class ChituboxZipWriter(ArchiveWriter):
             self.zip.add(name, thumbnail(totals.preview_png, size))
         self.zip.add("run.gcode", run_gcode(self.meta, totals).encode("ascii"), compress=True)
         self.zip.add("dlpprep.json", dlpprep_json(self.meta, totals, self.format), compress=True)
+
+
+WRITER = ChituboxZipWriter
 
 
 def gcode_header(meta: ArchiveMeta, totals: ArchiveTotals) -> dict[str, str]:
@@ -203,3 +231,212 @@ def parse_header(gcode: str) -> dict[str, str]:
         key, _, value = line[1:].partition(":")
         out[key.strip()] = value.strip()
     return out
+
+
+# ------------------------------------------------------------------------------ reading
+
+_M6054 = re.compile(r'M6054\s*"?([^";\s]+)"?', re.IGNORECASE)
+_WORD = re.compile(r"[A-Za-z]\d+(?:\.\d+)?")
+_MARKERS = (
+    ("START_GCODE_BEGIN", "start"),
+    ("START_GCODE_END", "body"),
+    ("END_GCODE_BEGIN", "end"),
+    ("END_GCODE_END", "body"),
+    ("LAYER_END", "body"),
+)
+
+
+@dataclass
+class GcodeLayer:
+    """One layer of ``run.gcode``: ``number`` 1-based, ``z`` (mm, from ``;currPos``), the image
+    ``M6054`` shows, the light-on dwell ``exposure_s`` (s) and its commands, comments stripped."""
+
+    number: int
+    z: float | None = None
+    image: str | None = None
+    exposure_s: float = 0.0
+    commands: list[str] = field(default_factory=list)
+
+
+@dataclass
+class RunGcode:
+    """``run.gcode`` split into header, start block, layers and end block. ``sectioned``: the
+    layers are ``;LAYER_START … ;LAYER_END`` sections; else each ``M6054`` begins one."""
+
+    header: dict[str, str]
+    start: list[str]
+    layers: list[GcodeLayer]
+    end: list[str]
+    sectioned: bool
+
+
+def _param(cmd: str, letter: str) -> float | None:
+    m = re.search(rf"(?:^|\s){letter}(-?\d+(?:\.\d*)?|-?\.\d+)", cmd, re.IGNORECASE)
+    return float(m.group(1)) if m else None
+
+
+def _current_z(line: str, z: float | None) -> float | None:
+    try:
+        v = float(line.split(":", 1)[1])
+    except ValueError:
+        return z
+    return v if math.isfinite(v) else z
+
+
+def parse_run_gcode(text: str) -> RunGcode:
+    """The one ``run.gcode`` parser: header by the strict readers' rule (:func:`parse_header`),
+    layers by ``;LAYER_START`` sections (or by ``M6054`` in files without them), exposure (s)
+    as the ``G4`` dwell while ``M106 S>0`` holds the light on (``G4 P`` ms, ``G4 S`` s)."""
+    lines = [raw.strip() for raw in text.splitlines()]
+    sectioned = any(line.startswith(";LAYER_START") for line in lines)
+    g = RunGcode(parse_header(text), [], [], [], sectioned)
+    section, layer, light, z = "body", None, False, None
+    for line in lines:
+        marker = next((m for m in _MARKERS if line.startswith(";" + m[0])), None)
+        if marker is not None or line.startswith(";LAYER_START"):
+            section = marker[1] if marker else "layer"
+            layer = GcodeLayer(len(g.layers) + 1) if marker is None else None
+            g.layers += [layer] if layer else []
+            light = False
+            continue
+        if line.lower().startswith(";currpos:"):
+            z = _current_z(line, z)
+            if sectioned and layer is not None:
+                layer.z = z
+            continue
+        cmd = line.split(";", 1)[0].strip()
+        if not cmd:
+            continue
+        word = m.group(0).upper() if (m := _WORD.match(cmd)) else ""
+        if word == "M6054" and not sectioned and section in ("body", "layer"):
+            layer, section, light = GcodeLayer(len(g.layers) + 1, z=z), "layer", False
+            g.layers.append(layer)
+        if section == "layer" and layer is not None:
+            light = _step_layer(layer, word, cmd, light)
+        elif section == "start" or (section == "body" and not g.layers):
+            g.start.append(cmd)
+        else:
+            g.end.append(cmd)
+    return g
+
+
+def _step_layer(layer: GcodeLayer, word: str, cmd: str, light: bool) -> bool:
+    """Add ``cmd`` to ``layer`` (image, light-on dwell); returns whether the light is on."""
+    layer.commands.append(cmd)
+    if word == "M6054":
+        m = _M6054.match(cmd)
+        layer.image = m.group(1) if m else None
+    elif word == "M106":
+        s = _param(cmd, "S")
+        light = s is None or s > 0
+    elif word == "M107":
+        light = False
+    elif word == "G4" and light:
+        p, s = _param(cmd, "P"), _param(cmd, "S")
+        layer.exposure_s += (p or 0.0) / 1000.0 + (s or 0.0)
+    return light
+
+
+def detect(names: set[str], folder: bool) -> bool:
+    """A ChiTuBox zip: a zip with ``run.gcode`` and no SL1 ``config.ini``."""
+    return not folder and "run.gcode" in names and "config.ini" not in names
+
+
+def read(path: Path) -> Archive:
+    """The description of a ChiTuBox zip (not its layers), from ``run.gcode`` and the PNGs."""
+    with open_zip(path) as zf:
+        names = set(zf.namelist())
+        gcode = as_text(read_member(zf, "run.gcode", MAX_TEXT_BYTES))
+        return read_layout(
+            path, "zip", gcode, names, lambda n: read_member(zf, n, MAX_MEMBER_BYTES)
+        )
+
+
+def read_layout(
+    path: Path, fmt: str, gcode: str, names: set[str], read: Callable[[str], bytes]
+) -> Archive:
+    """An :class:`Archive` from ``run.gcode`` text and the entries ``names`` (``read`` gives
+    one's bytes): shared by the zip and the PNG folder."""
+    g = parse_run_gcode(gcode)
+    header, notes = g.header, []
+    shown = [layer for layer in g.layers if layer.image is not None]
+    layer_names, exposures = _shown_layers(path, shown, names)
+    total = header_num(header, "totalLayer", hi=MAX_LAYERS)
+    if total is not None and int(total) != len(layer_names):
+        notes.append(f"header totalLayer {int(total)} but {len(layer_names)} layers shown")
+    bottom_n = int(
+        header_num(header, "bottomLayerCount", "bottomLayCount", default=0, hi=MAX_LAYERS)
+    )
+    normal = header_num(header, "normalExposureTime", default=None, hi=3600)
+    bottom = header_num(
+        header, "bottomLayerExposureTime", "bottomLayExposureTime", default=normal, hi=3600
+    )
+    if not exposures or not any(exposures):
+        exposures = [(bottom if k < bottom_n else normal) or 0.0 for k in range(len(layer_names))]
+    normal = exposures[-1] if normal is None else normal
+    bottom = exposures[0] if bottom is None else bottom
+    hx = header_num(header, "resolutionX", lo=1, hi=MAX_SIDE_PX)
+    hy = header_num(header, "resolutionY", lo=1, hi=MAX_SIDE_PX)
+    limit = (int(hx), int(hy)) if hx is not None and hy is not None else None
+    h, w = decode_layer(read(layer_names[0]), layer_names[0], limit).shape
+    rx, ry = limit or (w, h)
+    if (rx, ry) != (w, h):
+        notes.append(f"header resolution {rx} × {ry} but layer images are {w} × {h}")
+    mx = header_num(header, "machineX", lo=0, lo_open=True, hi=10_000)
+    my = header_num(header, "machineY", lo=0, lo_open=True, hi=10_000)
+    if not mx or not my:
+        raise ArchiveError(
+            f"{path.name}: run.gcode gives no machineX/machineY",
+            fix="the pixel pitch cannot be known without them",
+        )
+    mirror = header.get("mirror")
+    return Archive(
+        path=path,
+        format=fmt,
+        layer_names=layer_names,
+        layer_height_mm=_layer_height(path, header, shown),
+        resolution_px=(w, h),
+        pixel_pitch_um=(mx / rx * 1000.0, my / ry * 1000.0),
+        layer_exposure_s=exposures,
+        bottom_layer_count=bottom_n,
+        bottom_exposure_s=bottom,
+        exposure_s=normal,
+        machine_z_mm=header_num(header, "machineZ", lo=0, lo_open=True, hi=10_000),
+        mirror=(mirror == "1", False) if mirror in ("0", "1") else None,
+        machine=header.get("machineType", ""),
+        header=header,
+        dlpprep=dlpprep_doc(names, read),
+        notes=notes,
+    )
+
+
+def _shown_layers(
+    path: Path, shown: list[GcodeLayer], names: set[str]
+) -> tuple[list[str], list[float]]:
+    """Layer entries and light times (s) as run.gcode shows them; header-only archives:
+    ``1.png … N.png`` without times."""
+    if shown:
+        layer_names = [str(layer.image) for layer in shown]
+        missing = [n for n in layer_names if n not in names]
+        if missing:
+            raise ArchiveError(f"run.gcode shows {missing[0]}, which is not in {path.name}")
+        exposures = [layer.exposure_s for layer in shown]
+    else:
+        pngs = (n for n in names if re.fullmatch(r"\d+\.png", n))
+        layer_names, exposures = sorted(pngs, key=lambda n: int(n[:-4])), []
+    if not layer_names:
+        raise ArchiveError(f"{path.name} has no layer images")
+    if len(layer_names) > MAX_LAYERS:
+        raise ArchiveError(f"{path.name} shows {len(layer_names):,} layers, above {MAX_LAYERS:,}")
+    return layer_names, exposures
+
+
+def _layer_height(path: Path, header: dict[str, str], shown: list[GcodeLayer]) -> float:
+    """``layerHeight`` (mm), else the median step of the layers' ``;currPos``."""
+    layer_h = header_num(header, "layerHeight", lo=0, lo_open=True, hi=10)
+    zs = [layer.z for layer in shown if layer.z is not None]
+    if layer_h is None and len(zs) > 1:
+        layer_h = float(np.median(np.diff(zs)))
+    if not layer_h or not 0 < layer_h <= 10:
+        raise ArchiveError(f"{path.name}: no layerHeight in run.gcode")
+    return layer_h

@@ -165,10 +165,10 @@ def dlpprep_json(meta: ArchiveMeta, totals: ArchiveTotals, fmt: str) -> bytes:
 
 
 class ArchiveWriter:
-    """Base class: subclasses name the format and implement ``add_layer`` and ``_finish``."""
+    """Base class: subclasses name the format (its name in ``dlpprep.export.FORMATS``, which
+    also holds its extension) and implement ``add_layer`` and ``_finish``."""
 
     format: str = ""
-    suffix: str = ""
 
     def __init__(self, path: Path, meta: ArchiveMeta):
         self.path = claim_output(path, "archive", field="output.path")  # never a foreign file

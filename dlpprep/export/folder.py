@@ -4,6 +4,7 @@ Written into a temporary folder beside the target and renamed into place when co
 folder carries dlpprep's marker (``.dlpprep-folder``); an existing target is replaced only when
 it is empty or holds that marker and nothing but the files dlpprep writes (checked before the
 build by :func:`dlpprep.safety.claim_output` and again here), file by file, never by ``rmtree``.
+Read back (:func:`read`) by the ChiTuBox reader, from the folder's files.
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import os
 from pathlib import Path
 
 from dlpprep import __version__
-from dlpprep.export.chitubox import ChituboxZipWriter, layer_name, run_gcode
+from dlpprep.export.chitubox import ChituboxZipWriter, layer_name, read_layout, run_gcode
 from dlpprep.export.common import ArchiveMeta, ArchiveTotals, dlpprep_json
+from dlpprep.export.reading import MAX_MEMBER_BYTES, MAX_TEXT_BYTES, Archive, as_text, read_file
 from dlpprep.safety import (
     FOLDER_MARKER,
     TEMPORARIES,
@@ -29,7 +31,6 @@ from dlpprep.safety import (
 
 class PngFolderWriter(ChituboxZipWriter):
     format = "png"
-    suffix = ""
 
     def __init__(self, path: Path, meta: ArchiveMeta):  # noqa: D107 - no zip here
         self.path = claim_output(path, "folder", field="output.path")
@@ -54,6 +55,9 @@ class PngFolderWriter(ChituboxZipWriter):
 
     def abort(self) -> None:
         remove_made_tree(self.tmp)
+
+
+WRITER = PngFolderWriter
 
 
 def move_folder_onto(made: Path, target: Path) -> None:
@@ -84,3 +88,21 @@ def _remove_dlpprep_folder(path: Path) -> None:
     for f in folder_entries(path):
         f.unlink()
     path.rmdir()
+
+
+def folder_files(path: Path) -> set[str]:
+    """Names of the regular files in a folder (what detection and the reader see)."""
+    return {f.name for f in path.iterdir() if f.is_file()}
+
+
+def detect(names: set[str], folder: bool) -> bool:
+    """A PNG folder: a folder with ``run.gcode``."""
+    return folder and "run.gcode" in names
+
+
+def read(path: Path) -> Archive:
+    """The description of a PNG folder (not its layers), as the ChiTuBox reader reads a zip."""
+    gcode = as_text(read_file(path / "run.gcode", MAX_TEXT_BYTES))
+    return read_layout(
+        path, "png", gcode, folder_files(path), lambda n: read_file(path / n, MAX_MEMBER_BYTES)
+    )

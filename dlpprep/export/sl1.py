@@ -26,6 +26,9 @@ therefore written here as a TOML basic string, quoted and escaped, which the fir
 it is and TOML decodes back to the text; every other value stays bare, as PrusaSlicer writes it.
 Layers are every ``.png`` whose name starts with ``jobDir``: :func:`job_dir` never gives a
 prefix of another entry (the thumbnails).
+
+This module owns the format: the writer and the reader (:func:`read`), which takes everything
+from config.ini, prusaslicer.ini and the layer PNGs, never from ``dlpprep.json``.
 """
 
 from __future__ import annotations
@@ -33,10 +36,15 @@ from __future__ import annotations
 import io
 import re
 import time
+import tomllib
+import zipfile
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from dlpprep import __version__
+from dlpprep import __version__, exposure
+from dlpprep.errors import ArchiveError
 from dlpprep.export.common import (
     ArchiveTotals,
     ArchiveWriter,
@@ -45,7 +53,20 @@ from dlpprep.export.common import (
     fmt_num,
 )
 from dlpprep.export.png import encode_rgb
+from dlpprep.export.reading import (
+    MAX_LAYERS,
+    MAX_MEMBER_BYTES,
+    MAX_TEXT_BYTES,
+    Archive,
+    as_text,
+    decode_layer,
+    dlpprep_doc,
+    header_num,
+    open_zip,
+    read_member,
+)
 from dlpprep.profiles import PrinterProfile
+from dlpprep.safety import MAX_SIDE_PX
 
 THUMBNAILS = ((400, 400), (800, 480))
 OTHER_ENTRIES = tuple(f"thumbnail/thumbnail{w}x{h}.png" for w, h in THUMBNAILS) + (
@@ -170,7 +191,6 @@ def thumbnail(preview_png: bytes, size: tuple[int, int]) -> bytes:
 
 class Sl1Writer(ArchiveWriter):
     format = "sl1"
-    suffix = ".sl1"
 
     def __init__(self, path, meta):  # noqa: D107 - prefix from the job name
         super().__init__(path, meta)
@@ -236,6 +256,167 @@ class Sl1Writer(ArchiveWriter):
         return values
 
 
+WRITER = Sl1Writer
+
+
 def _one_line(text: str) -> str:
     """Text for a ``key = value`` line of prusaslicer.ini: control characters become spaces."""
     return "".join(" " if ord(c) < 32 or ord(c) == 127 else c for c in text).strip()
+
+
+# ------------------------------------------------------------------------------ reading
+
+# printers whose prusaslicer.ini may be missing (PrusaSlicer 2.5 PrusaResearch.ini)
+_SL1_DISPLAYS = {
+    "SL1": {
+        "display_width": "120.96",
+        "display_height": "68.04",
+        "display_pixels_x": "2560",
+        "display_pixels_y": "1440",
+        "display_orientation": "portrait",
+    },
+    "SL1S": {
+        "display_width": "128",
+        "display_height": "81",
+        "display_pixels_x": "2560",
+        "display_pixels_y": "1620",
+        "display_orientation": "portrait",
+    },
+}
+
+
+def parse_ini(text: str) -> dict[str, str]:
+    """``key = value`` lines without sections (SL1 config.ini and prusaslicer.ini); a value in
+    double quotes is a TOML basic string (how dlpprep writes text the SL1 firmware's own
+    quoting would break) and is unescaped."""
+    out: dict[str, str] = {}
+    for line in text.splitlines():
+        if not line.strip() or line.lstrip().startswith(("#", ";", "[")) or "=" not in line:
+            continue
+        k, _, v = line.partition("=")
+        v = v.strip()
+        if len(v) >= 2 and v[0] == v[-1] == '"':
+            try:
+                v = tomllib.loads(f"v = {v}")["v"]
+            except tomllib.TOMLDecodeError:
+                pass
+        out[k.strip()] = v
+    return out
+
+
+def sl1_schedule(cfg: dict[str, str], dj: dict[str, Any] | None) -> str:
+    """The firmware generation an SL1 project is sliced for: PrusaSlicer 2.6+ targets the
+    current firmware; dlpprep names its target in dlpprep.json; else the current firmware."""
+    m = re.search(r"PrusaSlicer-(\d+)\.(\d+)", cfg.get("prusaSlicerVersion", ""))
+    if m:
+        return "prusa-sl1" if (int(m.group(1)), int(m.group(2))) >= (2, 6) else "prusa-sl1-2022"
+    fw = ((dj or {}).get("printer") or {}).get("firmware")
+    return fw if fw in exposure.FIRMWARE_SLOW_LAYERS else "prusa-sl1"
+
+
+def detect(names: set[str], folder: bool) -> bool:
+    """An SL1/SL1S archive: a zip with ``config.ini``."""
+    return not folder and "config.ini" in names
+
+
+def read(path: Path) -> Archive:
+    """The description of an SL1/SL1S archive (not its layers)."""
+    with open_zip(path) as zf:
+        return _read(path, zf, set(zf.namelist()))
+
+
+def _read(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
+    """The description of an open SL1 archive, from config.ini, prusaslicer.ini and the PNGs."""
+    cfg = parse_ini(as_text(read_member(zf, "config.ini", MAX_TEXT_BYTES)))
+    printer = (
+        parse_ini(as_text(read_member(zf, "prusaslicer.ini", MAX_TEXT_BYTES)))
+        if "prusaslicer.ini" in names
+        else {}
+    )
+    notes: list[str] = []
+    prefix = cfg.get("jobDir", "")
+    # the firmware's rule (sla-fw Project._check_filenames): every .png whose name without
+    # the extension starts with jobDir is a layer, in sorted order
+    layer_names = sorted(
+        n
+        for n in names
+        if n.lower().endswith(".png") and n[:-4].startswith(prefix) and not n.endswith("/")
+    )
+    if not layer_names:
+        raise ArchiveError(f"{path.name}: no layer images {prefix}00000.png …")
+    if len(layer_names) > MAX_LAYERS:
+        raise ArchiveError(f"{path.name} stores {len(layer_names):,} layers, above {MAX_LAYERS:,}")
+    pat = re.compile(re.escape(prefix) + r"(\d{5})\.png")
+    numbers = [int(m.group(1)) if (m := pat.fullmatch(n)) else -1 for n in layer_names]
+    if numbers != list(range(len(layer_names))):
+        notes.append(
+            "layer images are not exactly jobDir00000.png … in order (the firmware takes every "
+            f"PNG starting with '{prefix}' as a layer)"
+        )
+    try:
+        declared = int(cfg.get("numFast", "0")) + int(cfg.get("numSlow", "0"))
+    except ValueError:
+        declared = -1
+    if declared != len(layer_names):
+        notes.append(f"config.ini declares {declared} layers but {len(layer_names)} are stored")
+    model = cfg.get("printerModel", printer.get("printer_model", ""))
+    disp = {**_SL1_DISPLAYS.get(model, {}), **printer}
+    dw, dh, px_x, px_y = _sl1_display(disp, path, model)
+    portrait = disp.get("display_orientation", "landscape") == "portrait"
+    cols, rows = (px_y, px_x) if portrait else (px_x, px_y)
+    size_c, size_r = (dh, dw) if portrait else (dw, dh)
+    name0 = layer_names[0]
+    first = decode_layer(read_member(zf, name0, MAX_MEMBER_BYTES), name0, (cols, rows))
+    h, w = first.shape
+    if (w, h) != (cols, rows):
+        notes.append(
+            f"prusaslicer.ini display gives {cols} × {rows} px images, layers are {w} × {h}"
+        )
+    ini = "config.ini"
+    exp = header_num(cfg, "expTime", hi=3600, where=ini)
+    layer_h = header_num(cfg, "layerHeight", lo=0, lo_open=True, hi=10, where=ini)
+    for key, v in (("expTime", exp), ("layerHeight", layer_h)):
+        if v is None:
+            raise ArchiveError(f"{path.name}: config.ini lacks a valid '{key}'", field=key)
+    first_s = header_num(cfg, "expTimeFirst", default=exp, hi=3600, where=ini)
+    fade = int(header_num(cfg, "numFade", default=0, hi=MAX_LAYERS, where=ini))
+    mz = header_num(
+        printer, "max_print_height", lo=0, lo_open=True, hi=10_000, where="prusaslicer.ini"
+    )
+    dj = dlpprep_doc(names, lambda n: read_member(zf, n, MAX_TEXT_BYTES))
+    schedule = sl1_schedule(cfg, dj)
+    return Archive(
+        path=path,
+        format="sl1",
+        layer_names=layer_names,
+        layer_height_mm=layer_h,
+        resolution_px=(w, h),
+        pixel_pitch_um=(size_c / cols * 1000.0, size_r / rows * 1000.0),
+        layer_exposure_s=exposure.sl1_exposures(len(layer_names), first_s, exp, fade, schedule),
+        bottom_layer_count=min(exposure.FIRMWARE_SLOW_LAYERS[schedule], len(layer_names)),
+        bottom_exposure_s=first_s,
+        exposure_s=exp,
+        fade_layers=fade,
+        machine_z_mm=mz if mz else 150.0 if model in _SL1_DISPLAYS else None,
+        mirror=(disp.get("display_mirror_x") == "1", disp.get("display_mirror_y") == "1"),
+        machine=model,
+        header={**cfg, **{f"prusaslicer.{k}": v for k, v in printer.items()}},
+        dlpprep=dj,
+        notes=notes,
+    )
+
+
+def _sl1_display(disp: dict[str, str], path: Path, model: str) -> tuple[float, float, int, int]:
+    """Display width, height (mm) and pixels (x, y), each checked finite and in range."""
+    if not all(k in disp for k in ("display_width", "display_height")) or not all(
+        k in disp for k in ("display_pixels_x", "display_pixels_y")
+    ):
+        raise ArchiveError(
+            f"{path.name}: no display size in prusaslicer.ini and unknown printer model '{model}'"
+        )
+    where = "prusaslicer.ini"
+    dw = header_num(disp, "display_width", lo=0, lo_open=True, hi=10_000, where=where)
+    dh = header_num(disp, "display_height", lo=0, lo_open=True, hi=10_000, where=where)
+    px = header_num(disp, "display_pixels_x", lo=1, hi=MAX_SIDE_PX, where=where)
+    py = header_num(disp, "display_pixels_y", lo=1, hi=MAX_SIDE_PX, where=where)
+    return dw, dh, int(px), int(py)

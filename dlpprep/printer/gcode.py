@@ -1,34 +1,23 @@
-"""Read a job archive's ``run.gcode`` into start, per-layer and end command lists.
+"""A job archive's ``run.gcode`` as the printer runs it: start, per-layer and end commands.
 
-The printer driver streams archives, not designs (docs/architecture.md), so this is the only
-place that knows the ChiTuBox-style layout: ``;key:value`` header,
-``;START_GCODE_BEGIN … ;START_GCODE_END``, then per layer ``;LAYER_START:k`` … ``;LAYER_END``,
-then ``;END_GCODE_BEGIN … ;END_GCODE_END``.
-Keeping the layers apart is what lets the runner wait per layer and resume from layer K.
+The printer driver streams archives, not designs (docs/architecture.md). The layout
+(``;key:value`` header, ``;START_GCODE_BEGIN … ;START_GCODE_END``, per layer
+``;LAYER_START:k`` … ``;LAYER_END``, ``;END_GCODE_BEGIN … ;END_GCODE_END``) is known only to
+the ChiTuBox format module, whose parser (:func:`dlpprep.export.chitubox.parse_run_gcode`) this
+uses. Keeping the layers apart is what lets the runner wait per layer and resume from layer K.
 """
 
 from __future__ import annotations
 
-import re
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from dlpprep.errors import ArchiveError
-from dlpprep.printer.protocol import command_word, dwell_s, param, strip_comment
+from dlpprep.export.chitubox import GcodeLayer, parse_run_gcode
+from dlpprep.printer.protocol import command_word, dwell_s, param
 
-_HEADER = re.compile(r"^;([A-Za-z_][\w]*):(.*)$")
-
-
-@dataclass
-class Layer:
-    """One layer's commands; ``number`` is 1-based (the image is ``<number>.png``)."""
-
-    number: int
-    z: float | None = None
-    image: str | None = None
-    exposure_s: float = 0.0
-    commands: list[str] = field(default_factory=list)
+Layer = GcodeLayer  # one layer's commands; ``number`` is 1-based (the image is ``<number>.png``)
 
 
 @dataclass
@@ -43,7 +32,7 @@ class GcodeJob:
         return sum(layer.exposure_s for layer in self.layers)
 
     def estimated_s(self) -> float:
-        """Rough duration: waits plus moves (what the progress bar's ETA starts from)."""
+        """Rough duration (s): waits plus moves (what the progress bar's ETA starts from)."""
         total, z = 0.0, 0.0
         for cmd in self.start + [c for layer in self.layers for c in layer.commands] + self.end:
             total += dwell_s(cmd)
@@ -57,76 +46,12 @@ class GcodeJob:
 
 
 def parse_gcode(text: str) -> GcodeJob:
-    """Split ``run.gcode`` text into its sections (comments stripped from commands)."""
-    header: dict[str, str] = {}
-    start: list[str] = []
-    end: list[str] = []
-    layers: list[Layer] = []
-    section = "header"
-    layer: Layer | None = None
-    light_on = False
-    for raw in text.splitlines():
-        line = raw.strip()
-        if section == "header":
-            m = _HEADER.match(line)
-            if m and not line.startswith((";START_GCODE", ";LAYER_START")):
-                header[m.group(1)] = m.group(2).strip()
-                continue
-            section = "body"
-        if line.startswith(";START_GCODE_BEGIN"):
-            section = "start"
-            continue
-        if line.startswith(";START_GCODE_END"):
-            section = "body"
-            continue
-        if line.startswith(";LAYER_START"):
-            layer = Layer(number=len(layers) + 1)
-            layers.append(layer)
-            section = "layer"
-            light_on = False
-            continue
-        if line.startswith(";LAYER_END"):
-            section = "body"
-            layer = None
-            continue
-        if line.startswith(";END_GCODE_BEGIN"):
-            section = "end"
-            continue
-        if line.startswith(";END_GCODE_END"):
-            section = "body"
-            continue
-        if section == "layer" and layer is not None and line.lower().startswith(";currpos:"):
-            try:
-                layer.z = float(line.split(":", 1)[1])
-            except ValueError:
-                pass
-            continue
-        cmd = strip_comment(line)
-        if not cmd:
-            continue
-        if section == "layer" and layer is not None:
-            word = command_word(cmd)
-            if word == "M6054":
-                layer.image = cmd.split(None, 1)[1].strip().strip('"') if " " in cmd else None
-            elif word == "M106":
-                s = param(cmd, "S")
-                light_on = s is None or s > 0
-            elif word == "M107":
-                light_on = False
-            elif word == "G4" and light_on:
-                layer.exposure_s += dwell_s(cmd)
-            elif word in ("G0", "G1") and layer.z is None:
-                pass
-            layer.commands.append(cmd)
-        elif section == "start":
-            start.append(cmd)
-        elif section == "end" or layers:
-            end.append(cmd)
-        else:
-            start.append(cmd)
-    if not layers:
+    """``run.gcode`` text as the printer runs it (comments stripped from commands); only a job
+    of ``;LAYER_START`` sections is one."""
+    g = parse_run_gcode(text)
+    if not g.sectioned:
         raise ArchiveError("run.gcode has no ;LAYER_START sections: not a layer job")
-    return GcodeJob(header, start, layers, end)
+    return GcodeJob(g.header, g.start, g.layers, g.end)
 
 
 def read_archive(path: str | Path) -> GcodeJob:
