@@ -25,7 +25,7 @@ from dlpprep.design.architecture import Design
 from dlpprep.design.grading import make_grade, solve_scaffold
 from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
 from dlpprep.errors import JobError
-from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord, output_target
+from dlpprep.export import FORMATS, ArchiveMeta, ArchiveTotals, LayerRecord, output_target
 from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
@@ -545,7 +545,7 @@ def build(
     stats: list[Any] = []
     height_map: np.ndarray | None = None
     check_frame(pr.resolution, "--jobs", processes=min(jobs, max(1, n)))  # before allocating
-    writer = WRITERS[job.format](job.output, meta)
+    writer = FORMATS[job.format].writer(job.output, meta)
     try:
         parts = None
         if check and hasattr(setup, "parts"):  # a plate: its parts apart from pad and pillars

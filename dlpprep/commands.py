@@ -17,6 +17,7 @@ from rich.table import Table
 from dlpprep.console import counted_bar, err_console, out_console
 from dlpprep.design import LATTICES, design_scaffold
 from dlpprep.errors import DlpprepError
+from dlpprep.export import FORMAT_NAMES
 from dlpprep.safety import FiniteFloat
 
 
@@ -78,7 +79,7 @@ def design(pore_um, strut_um, porosity, type_, method, as_json) -> None:
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["zip", "sl1", "png"]),
+    type=click.Choice(FORMAT_NAMES),
     help="archive format (default: output.format of the job, else the printer's)",
 )
 @click.option(

@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from dlpprep.errors import JobError
+from dlpprep.export import FORMAT_NAMES
 from dlpprep.profiles import available, format_validation_error
 from dlpprep.yamlfile import check_shape, read_yaml
 
@@ -173,7 +174,7 @@ class ExposureSpec(_Strict):
 
 class OutputSpec(_Strict):
     path: str | None = None
-    format: Literal["zip", "sl1", "png"] | None = None
+    format: Literal[FORMAT_NAMES] | None = None  # the format registry's names
 
 
 class SlicingSpec(_Strict):

@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from dlpprep.errors import ProfileError
+from dlpprep.export import FORMAT_NAMES, FORMATS
 from dlpprep.safety import MAX_SIDE_PX, check_frame
 from dlpprep.yamlfile import check_shape, read_yaml
 
@@ -133,7 +134,7 @@ class PrinterProfile(_Strict):
     exposure: Exposure
     motion: Motion
     serial: Serial = Field(default_factory=lambda: Serial(nominal=True))
-    archive_format: Literal["zip", "sl1", "png"] = "zip"
+    archive_format: Literal[FORMAT_NAMES] = "zip"  # the format registry's names
     archive_suffix: str | None = Field(
         default=None,
         pattern=r"^\.[a-z0-9]+$",
@@ -145,6 +146,16 @@ class PrinterProfile(_Strict):
         "exposure (docs/profiles.md)",
     )
     machine_type: str = Field(default="", description="machineType / printerModel in archives")
+
+    @model_validator(mode="after")
+    def _suffix_of_the_format(self) -> PrinterProfile:
+        known = FORMATS[self.archive_format].suffixes
+        if self.archive_suffix is not None and self.archive_suffix not in known:
+            raise ValueError(
+                f"archive_suffix: {self.archive_suffix} does not name {self.archive_format} "
+                f"archives (their extensions: {', '.join(known) or 'none, a folder'})"
+            )
+        return self
 
     @model_validator(mode="after")
     def _fade_the_firmware_accepts(self) -> PrinterProfile:

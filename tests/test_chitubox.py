@@ -71,3 +71,38 @@ def test_antialias_level_and_previews(tmp_path, write_job, antialias, supersampl
         sizes = {n: Image.open(io.BytesIO(z.read(n))).size for n in z.namelist() if "preview" in n}
     assert sizes == {"preview.png": (954, 850), "preview_cropping.png": (168, 150)}
     assert open_archive(out).header["antiAliasLevel"] == level
+
+
+def test_one_run_gcode_parser_for_inspect_and_printer():
+    """inspect and the printer read run.gcode with the ChiTuBox module's parser: same images,
+    light times and z; a file without ;LAYER_START sections has one layer per M6054 (inspect
+    reads it, the printer refuses it)."""
+    from dlpprep.errors import ArchiveError
+    from dlpprep.export.chitubox import parse_run_gcode
+    from dlpprep.printer.gcode import parse_gcode
+    from dlpprep.sim.synthetic import job_gcode
+
+    text = job_gcode(4, layer_mm=0.05, exposure_s=3.0, burn_in_layers=1, burn_in_s=9.0)
+    g, job = parse_run_gcode(text), parse_gcode(text)
+    assert g.sectioned and job.layers == g.layers
+    assert [(la.image, la.exposure_s) for la in g.layers] == [
+        ("1.png", 9.0),
+        ("2.png", 3.0),
+        ("3.png", 3.0),
+        ("4.png", 3.0),
+    ]
+    assert [la.z for la in g.layers] == pytest.approx([0.05, 0.1, 0.15, 0.2])
+    plain = "".join(
+        f';currPos:{k * 0.1 + 0.1:.1f}\nM6054"{k + 1}.png"\nM106 S255\nG4 P{700 * (k + 1)}\n'
+        "M106 S0\nG4 P500\n"
+        for k in range(3)
+    )
+    g = parse_run_gcode(";layerHeight:0.1\n\nG28 Z0\n" + plain)
+    assert not g.sectioned and g.start == ["G28 Z0"]
+    assert [(la.image, la.exposure_s, la.z) for la in g.layers] == [
+        ("1.png", 0.7, 0.1),
+        ("2.png", 1.4, 0.2),
+        ("3.png", pytest.approx(2.1), 0.3),
+    ]
+    with pytest.raises(ArchiveError, match="LAYER_START"):
+        parse_gcode(plain)

@@ -141,14 +141,21 @@ def windowpane_job(
 ) -> tuple[Path, list[Pane]]:
     """Write the windowpane archive (one pane per layer); returns its path and the panes."""
     from dlpprep.build import preview_png
-    from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord
+    from dlpprep.export import (
+        FORMATS,
+        LAYER_TIME_FORMATS,
+        ArchiveMeta,
+        ArchiveTotals,
+        LayerRecord,
+        format_list,
+    )
     from dlpprep.export.png import encode_gray
 
-    if fmt not in ("zip", "png"):
+    if fmt not in LAYER_TIME_FORMATS:
         raise DlpprepError(
             f"format '{fmt}' has one light time for all layers; the panes need one each",
             field="--format",
-            fix="use --format zip or png",
+            fix="use --format " + format_list(LAYER_TIME_FORMATS),
         )
     if panes < 8:
         raise DlpprepError(
@@ -163,7 +170,7 @@ def windowpane_job(
     info = {"calibration": {"kind": "windowpane", "resin": resin.id, "panes": []}}
     meta = ArchiveMeta(f"windowpane-{resin.id}", printer, layer_mm, panes, plan, resin.name, info)
     result, records, top = [], [], np.full((ry, rx), -1, dtype=np.int32)
-    writer = WRITERS[fmt](output, meta)
+    writer = FORMATS[fmt].writer(output, meta)
     try:
         for k, ((t, dose), (pane, tab)) in enumerate(zip(doses, layout, strict=True)):
             img = np.zeros((ry, rx), dtype=np.uint8)

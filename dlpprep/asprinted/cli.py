@@ -9,6 +9,7 @@ import click
 
 from dlpprep.console import counted_bar, err_console
 from dlpprep.errors import DlpprepError
+from dlpprep.export import LAYER_TIME_FORMATS
 
 
 def _new_path(path: str | None, option: str, inputs: list[Path], kind: str = "file") -> Path | None:
@@ -120,7 +121,12 @@ def calibrate() -> None:
     "-o", "--output", required=True, type=click.Path(path_type=str), help="archive to write"
 )
 @click.option(
-    "--format", "fmt", type=click.Choice(["zip", "png"]), default="zip", show_default=True
+    "--format",
+    "fmt",
+    type=click.Choice(LAYER_TIME_FORMATS),
+    default="zip",
+    show_default=True,
+    help="a format with one light time per layer",
 )
 @click.option("--panes", type=click.IntRange(8, 40), default=10, show_default=True)
 @click.option("--pane-mm", type=click.FloatRange(1.0, 30.0), default=6.0, show_default=True)

@@ -16,25 +16,23 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 from dlpprep.errors import JobError
 from dlpprep.safety import safe_file_stem
 
-if TYPE_CHECKING:
-    from dlpprep.export.common import ArchiveWriter
-    from dlpprep.export.reading import Archive
-
 
 @dataclass(frozen=True)
 class Format:
-    """One archive format: ``name``, ``suffixes`` (written: the first), ``kind`` and the
-    ``module`` holding its ``WRITER``, ``read`` and ``detect``."""
+    """One archive format: ``name``, ``suffixes`` (written: the first), ``kind``, the
+    ``module`` holding its ``WRITER``, ``read`` and ``detect``, and whether it carries a light
+    time per layer (``layer_times``; else the firmware steps the exposure itself)."""
 
     name: str
     suffixes: tuple[str, ...]
     kind: Literal["archive", "folder"]
     module: str
+    layer_times: bool
 
     @property
     def suffix(self) -> str:
@@ -45,11 +43,13 @@ class Format:
         return importlib.import_module(self.module)
 
     @property
-    def writer(self) -> type[ArchiveWriter]:
+    def writer(self) -> type:
+        """The format's ``ArchiveWriter`` subclass (``writer(path, meta)``)."""
         return self._code().WRITER
 
     @property
-    def read(self) -> Callable[[Path], Archive]:
+    def read(self) -> Callable[[Path], Any]:
+        """``read(path)``: the archive's description, a :class:`dlpprep.export.reading.Archive`."""
         return self._code().read
 
     def detect(self, names: set[str], folder: bool) -> bool:
@@ -60,12 +60,14 @@ class Format:
 FORMATS: dict[str, Format] = {
     f.name: f
     for f in (
-        Format("zip", (".zip",), "archive", "dlpprep.export.chitubox"),
-        Format("sl1", (".sl1", ".sl1s"), "archive", "dlpprep.export.sl1"),
-        Format("png", (), "folder", "dlpprep.export.folder"),
+        Format("zip", (".zip",), "archive", "dlpprep.export.chitubox", layer_times=True),
+        Format("sl1", (".sl1", ".sl1s"), "archive", "dlpprep.export.sl1", layer_times=False),
+        Format("png", (), "folder", "dlpprep.export.folder", layer_times=True),
     )
 }
 FORMAT_NAMES: tuple[str, ...] = tuple(FORMATS)
+# formats that can give every layer its own light time (run.gcode's G4 per layer)
+LAYER_TIME_FORMATS: tuple[str, ...] = tuple(f.name for f in FORMATS.values() if f.layer_times)
 # file extensions that name a format; a folder format has none
 EXTENSIONS: dict[str, str] = {s: f.name for f in FORMATS.values() for s in f.suffixes}
 
@@ -163,6 +165,7 @@ __all__ = [
     "EXTENSIONS",
     "FORMATS",
     "FORMAT_NAMES",
+    "LAYER_TIME_FORMATS",
     "WRITERS",
     "ArchiveMeta",
     "ArchiveTotals",
