@@ -23,7 +23,7 @@ import numpy as np
 
 from dlpprep.design.architecture import Design
 from dlpprep.errors import JobError
-from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord, output_target
+from dlpprep.export import FORMATS, ArchiveMeta, ArchiveTotals, LayerRecord, output_target
 from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
@@ -474,7 +474,7 @@ def build(
         info=job.info(),
     )
     check_frame(pr.resolution, "--jobs", processes=min(jobs, max(1, n)))  # before allocating
-    writer = WRITERS[job.format](job.output, meta)
+    writer = FORMATS[job.format].writer(job.output, meta)
     layers: Iterator[RenderedLayer] | None = None  # the workers, once started
     try:
         parts = None

@@ -8,10 +8,10 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import ndimage
 
 from dlpprep.build import build, resolve
 from dlpprep.inspect import inspect_archive, open_archive
