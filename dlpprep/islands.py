@@ -1,18 +1,23 @@
-"""Islands: solid that starts in mid-air on a layer, found and classified layer by layer.
+"""Islands: solid that starts in mid-air on a layer, found and classified layer by layer. The
+one owner of island finding (:func:`floating` for ``inspect``'s read-back, :class:`LayerComponents`
+for the plate, :func:`classify_layer` for the build's workers) and of the :class:`Island` record.
 
 An island (as UVtools defines it) is a connected region of layer k (8-connected pixels) with no
 pixel over solid of layer k−1: printed bottom-up, it has nothing to hang from and sticks to the
 vat. Layer 0 stands on the platform and has none. Classes, from what the object's envelope (its
 implicit inside test, without the lattice) says about the pixels:
 
-- ``speck``: under 3 pixels (below the minimum printable feature, vendor guidance);
+- ``speck``: under ``SPECK_PX`` = 3 pixels in all (below the minimum printable feature, vendor
+  guidance);
 - ``overhang``: the object's own envelope starts here (an unsupported outer overhang or lowest
   point: supports belong under it);
 - ``boundary-stub``: a lattice strut cut by the object's wall, starting at the wall (within
   ``band_mm`` of the envelope surface);
 - ``interior``: anything else (a lattice island inside the object).
 
-Without an envelope (reading an archive) the classes are ``speck`` and ``island``.
+Without an envelope (reading an archive) the classes are ``speck`` and ``island``
+(:func:`plain_kind`). ``inspect`` also counts a component resting on fewer than
+``min_support_px`` pixels below as an island.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -31,43 +37,91 @@ def _ndimage():
     return ndimage
 
 
-SPECK_PX = 3
-EIGHT = np.ones((3, 3), dtype=bool)
+SPECK_PX = 3  # pixels (a count, an area): an island smaller than this is a speck
+EIGHT = np.ones((3, 3), dtype=bool)  # 8-connectivity, as UVtools' contour-based detection
 
 
 @dataclass(frozen=True)
 class Island:
+    """One island: solid of layer ``layer`` (0-based) resting on nothing below.
+
+    The build's classifier knows its first pixel (``row``, ``col``: window pixels, raster
+    order) and ``part``; ``inspect`` reading an archive back measures its ``centroid_px``
+    instead ((x, y) = (column, row) in image pixels). ``kind``: see the module docstring."""
+
     layer: int
     pixels: int
     kind: str
-    row: int  # first pixel (window row, col) for locating it
-    col: int
+    row: int | None = None  # first pixel (window row, col) for locating it
+    col: int | None = None
     part: str | None = None
+    centroid_px: tuple[float, float] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record (dlpprep.json): the fields known, ``row``/``col`` and ``centroid_px``
+        only when set."""
+        out: dict[str, Any] = {"layer": self.layer, "pixels": self.pixels, "kind": self.kind}
+        if self.row is not None:
+            out.update(row=self.row, col=self.col)
+        out["part"] = self.part
+        if self.centroid_px is not None:
+            out["centroid_px"] = list(self.centroid_px)
+        return out
+
+
+def plain_kind(pixels: int) -> str:
+    """The class of an island of ``pixels`` pixels without an envelope: speck or island."""
+    return "speck" if pixels < SPECK_PX else "island"
+
+
+def _label(
+    cur: np.ndarray, prev: np.ndarray | None, min_support_px: int = 1
+) -> tuple[np.ndarray, int, np.ndarray]:
+    """Labels of ``cur`` (8-connected), their count and the ids of the components resting on
+    fewer than ``min_support_px`` pixels of ``prev`` (none when ``prev`` is None)."""
+    labels, n = _ndimage().label(cur, structure=EIGHT)
+    if n == 0 or prev is None:
+        return labels, n, np.zeros(0, dtype=np.int64)
+    support = np.bincount(labels[prev & cur], minlength=n + 1)
+    return labels, n, np.flatnonzero(support[1:] < min_support_px) + 1
 
 
 def unsupported(cur: np.ndarray, prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """Labels of ``cur`` (8-connected) and the ids of components with no pixel over ``prev``."""
-    labels, n = _ndimage().label(cur, structure=EIGHT)
-    if n == 0:
-        return labels, np.zeros(0, dtype=np.int64)
-    if prev is None:
-        return labels, np.zeros(0, dtype=np.int64)
-    touched = np.zeros(n + 1, dtype=bool)
-    touched[labels[prev & cur]] = True
-    ids = np.flatnonzero(~touched[1:]) + 1
+    labels, _, ids = _label(cur, prev)
     return labels, ids
 
 
-def prune_layer(cur: np.ndarray, kept_prev: np.ndarray | None) -> np.ndarray:
-    """The part of ``cur`` connected to what was kept on the layer below (all of layer 0)."""
-    if kept_prev is None:
-        return cur.copy()
-    labels, ids = unsupported(cur, kept_prev)
-    if len(ids) == 0:
-        return cur.copy()
-    drop = np.zeros(labels.max() + 1, dtype=bool)
-    drop[ids] = True
-    return cur & ~drop[labels]
+def floating(
+    solid: np.ndarray,
+    below: np.ndarray | None,
+    min_support_px: int = 1,
+    pixels: list | None = None,
+) -> list[tuple[int, tuple[float, float]]]:
+    """Connected components (8-connected) of ``solid`` resting on fewer than ``min_support_px``
+    solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y) in pixels,
+    pixel (i, j) covering [j, j+1) × [i, i+1)). ``pixels``, if given, receives the flat
+    indices of the islands' pixels and their labels."""
+    if below is None or not solid.any():
+        return []
+    lab, n, floating_ids = _label(solid, below, min_support_px)
+    if floating_ids.size == 0:
+        return []
+    # a floating component's pixels all lie over void of the layer below: only those pixels
+    # (few, on a printable layer) are gathered for the sizes and centroids
+    is_float = np.zeros(n + 1, dtype=bool)
+    is_float[floating_ids] = True
+    idx = np.flatnonzero(solid & ~below) if min_support_px <= 1 else np.flatnonzero(solid)
+    ids = lab.ravel()[idx]
+    keep = is_float[ids]
+    idx, ids = idx[keep], ids[keep]
+    size = np.bincount(ids, minlength=n + 1)
+    if pixels is not None:
+        pixels.append((idx, ids))
+    rows, cols = np.divmod(idx, solid.shape[1])
+    sy = np.bincount(ids, weights=rows + 0.5, minlength=n + 1)
+    sx = np.bincount(ids, weights=cols + 0.5, minlength=n + 1)
+    return [(int(size[i]), (float(sx[i] / size[i]), float(sy[i] / size[i]))) for i in floating_ids]
 
 
 class LayerComponents:

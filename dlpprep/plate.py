@@ -320,7 +320,7 @@ class PlateSetup:
             ],
             "pad": {"layers": self.pad_layers, "rects_px": [list(r) for r in self.pad_rects]},
             "volumes_mm3": {k: round(v, 4) for k, v in self.stats.items() if k != "parts"},
-            "islands": [i.__dict__ for i in self.islands],
+            "islands": [i.to_dict() for i in self.islands],
         }
 
 

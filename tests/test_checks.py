@@ -17,7 +17,7 @@ from dlpprep.inspect import inspect_archive, open_archive
 from dlpprep.inspect import parallel as par
 from dlpprep.inspect.analysis import analysis_from_stats
 from dlpprep.inspect.features import measure, measure_sampled
-from dlpprep.inspect.geometry import islands
+from dlpprep.islands import floating
 from dlpprep.job import parse_job
 from tests.conftest import EXAMPLES, run_cli, small_printer
 
@@ -144,7 +144,7 @@ def test_islands_equal_a_flood_fill(h, w, seed, density):
     rng = np.random.default_rng(seed)
     solid = rng.random((h, w)) < density
     below = rng.random((h, w)) < density
-    got = sorted((n, (round(x, 9), round(y, 9))) for n, (x, y) in islands(solid, below))
+    got = sorted((n, (round(x, 9), round(y, 9))) for n, (x, y) in floating(solid, below))
     ref = sorted((n, (round(x, 9), round(y, 9))) for n, (x, y) in _flood_islands(solid, below))
     assert got == ref
 

@@ -18,7 +18,8 @@ from dlpprep.export.png import encode_gray, encode_rgb
 from dlpprep.exposure import ExposurePlan
 from dlpprep.inspect import inspect_archive, open_archive
 from dlpprep.inspect.curing import check_exposure, cure_depth_um, min_exposure_s
-from dlpprep.inspect.geometry import hull, hull3d_sections, islands
+from dlpprep.inspect.geometry import hull, hull3d_sections
+from dlpprep.islands import floating
 from dlpprep.profiles import load_printer
 from tests.conftest import run_cli, small_printer
 
@@ -224,8 +225,8 @@ def test_geometry_hull_and_islands():
     assert [s[0] for s in secs] == pytest.approx([15.0] * 3)
     b = np.zeros_like(a)
     b[7:9, 7:9] = True
-    assert islands(a | b, a) == [(4, (8.0, 8.0))]
-    assert islands(a | b, a, min_support_px=16) == [(15, (5.5, 3.5)), (4, (8.0, 8.0))]
+    assert floating(a | b, a) == [(4, (8.0, 8.0))]
+    assert floating(a | b, a, min_support_px=16) == [(15, (5.5, 3.5)), (4, (8.0, 8.0))]
 
 
 def test_build_strict_fails_on_under_cure(tmp_path, write_job):

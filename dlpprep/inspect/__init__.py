@@ -14,7 +14,6 @@ from pathlib import Path
 
 from dlpprep.inspect.analysis import (
     Analysis,
-    Island,
     LayerStats,
     analysis_from_stats,
     collect_issues,
@@ -24,6 +23,7 @@ from dlpprep.inspect.features import measure_sampled
 from dlpprep.inspect.parallel import analyse_layers
 from dlpprep.inspect.parts import PartsMask
 from dlpprep.inspect.readers import Archive, open_archive
+from dlpprep.islands import Island
 from dlpprep.profiles import PrinterProfile, ResinProfile
 
 __all__ = ["Analysis", "Archive", "Island", "inspect_archive", "open_archive"]

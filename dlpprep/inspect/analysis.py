@@ -27,23 +27,16 @@ from dlpprep.inspect import geometry
 from dlpprep.inspect.curing import ExposureCheck
 from dlpprep.inspect.features import FeatureSizes
 from dlpprep.inspect.readers import Archive
+from dlpprep.islands import Island, floating, plain_kind
 
 MONTAGE_LAYERS = 12
 MIN_FEATURE_PX = 3
 
 
-@dataclass
-class Island:
-    layer: int
-    pixels: int
-    centroid_px: tuple[float, float]  # (x, y) = (column, row) in image pixels
-
-    def to_dict(self) -> dict:
-        return {
-            "layer": self.layer,
-            "pixels": self.pixels,
-            "centroid_px": [round(self.centroid_px[0], 2), round(self.centroid_px[1], 2)],
-        }
+def island_json(i: Island) -> dict[str, Any]:
+    """An island as ``inspect --json`` lists it: layer (0-based), pixels, centroid (x, y) px."""
+    cx, cy = i.centroid_px  # inspect measures every island's centroid
+    return {"layer": i.layer, "pixels": i.pixels, "centroid_px": [round(cx, 2), round(cy, 2)]}
 
 
 @dataclass
@@ -222,7 +215,7 @@ class Analysis:
             "solid_area_mm2": [round(s * px2, 5) for s in self.solid_px],
             "bbox": self.bbox_mm(),
             "threshold": self.threshold,
-            "islands": [i.to_dict() for i in self.islands],
+            "islands": [island_json(i) for i in self.islands],
             "empty_layers": self.empty_layers,
             "border_layers": self.border_layers,
             "over_height": bool(
@@ -247,7 +240,7 @@ class LayerStats:
     box: tuple[int, int, int, int] | None  # solid bounding box (row0, row1, col0, col1)
     hull: np.ndarray  # convex hull vertices (x, y) of the solid pixel squares
     islands: list[tuple[int, tuple[float, float]]]  # (pixels, centroid (x, y))
-    classified: list[Any] = field(default_factory=list)  # dlpprep.islands.Island, if known
+    classified: list[Island] = field(default_factory=list)  # classified by the build
     parts: list[LayerStats | None] | None = None  # a plate's parts alone (inspect.parts)
 
 
@@ -292,7 +285,7 @@ def layer_stats(
                     r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0
                 ]
         got: list = []
-        for pixels, (cx, cy) in geometry.islands(solid, sup, min_support_px, got):
+        for pixels, (cx, cy) in floating(solid, sup, min_support_px, got):
             found.append((pixels, (cx + box[2], cy + box[0])))
         if island_pixels is not None and got:  # (rows, cols, label) in image pixels
             r, c = np.divmod(got[0][0], solid.shape[1])
@@ -324,7 +317,7 @@ def analysis_from_stats(
         bb = [min(bb[0], box[0]), max(bb[1], box[1]), min(bb[2], box[2]), max(bb[3], box[3])]
         if box[0] == 0 or box[1] == h or box[2] == 0 or box[3] == w:
             res.border_layers.append(k)
-        res.islands += [Island(k, px, c) for px, c in st.islands]
+        res.islands += [Island(k, px, plain_kind(px), centroid_px=c) for px, c in st.islands]
     if bb[1] > bb[0]:
         res.bbox = (bb[0], bb[1], bb[2], bb[3])
     sections = geometry.hull3d_sections(res.hulls)

@@ -1,4 +1,5 @@
-"""Small pure functions over layer masks: envelope (convex hull), islands, row spans.
+"""Small pure functions over layer masks: envelope (2-D and 3-D convex hulls), downsampling.
+Islands are found in :mod:`dlpprep.islands`.
 
 Units are pixels; (x, y) = (column, row) with pixel (i, j) covering [j, j+1) × [i, i+1).
 """
@@ -6,10 +7,7 @@ Units are pixels; (x, y) = (column, row) with pixel (i, j) covering [j, j+1) × 
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
-
-EIGHT = np.ones((3, 3), dtype=bool)  # 8-connectivity, as UVtools' contour-based detection
 
 
 def hull(solid: np.ndarray) -> tuple[float, np.ndarray]:
@@ -69,41 +67,6 @@ def hull_mask(
         xr[sel] = np.maximum(xr[sel], x)
     xc = np.arange(w) + origin[1] + 0.5
     return (xc[None, :] >= xl[:, None]) & (xc[None, :] <= xr[:, None])
-
-
-def islands(
-    solid: np.ndarray,
-    below: np.ndarray | None,
-    min_support_px: int = 1,
-    pixels: list | None = None,
-) -> list[tuple[int, tuple[float, float]]]:
-    """Connected components (8-connected) of ``solid`` resting on fewer than ``min_support_px``
-    solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y)).
-    ``pixels``, if given, receives the flat indices of the islands' pixels and their labels."""
-    if below is None or not solid.any():
-        return []
-    lab, n = ndimage.label(solid, structure=EIGHT)
-    if n == 0:
-        return []
-    support = np.bincount(lab[solid & below], minlength=n + 1)
-    floating = np.flatnonzero(support[1:] < min_support_px) + 1
-    if floating.size == 0:
-        return []
-    # a floating component's pixels all lie over void of the layer below: only those pixels
-    # (few, on a printable layer) are gathered for the sizes and centroids
-    is_float = np.zeros(n + 1, dtype=bool)
-    is_float[floating] = True
-    idx = np.flatnonzero(solid & ~below) if min_support_px <= 1 else np.flatnonzero(solid)
-    ids = lab.ravel()[idx]
-    keep = is_float[ids]
-    idx, ids = idx[keep], ids[keep]
-    size = np.bincount(ids, minlength=n + 1)
-    if pixels is not None:
-        pixels.append((idx, ids))
-    rows, cols = np.divmod(idx, solid.shape[1])
-    sy = np.bincount(ids, weights=rows + 0.5, minlength=n + 1)
-    sx = np.bincount(ids, weights=cols + 0.5, minlength=n + 1)
-    return [(int(size[i]), (float(sx[i] / size[i]), float(sy[i] / size[i]))) for i in floating]
 
 
 def block_mean(img: np.ndarray, f: int) -> np.ndarray:
