@@ -19,6 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from dlpprep.build import _init_worker, _render, resolve  # noqa: E402
+from dlpprep.islands import SPECK_PX  # noqa: E402
 from dlpprep.job import load_job  # noqa: E402
 
 
@@ -50,7 +51,7 @@ def main() -> None:
         f"pillars {sum(p['supports'] for p in st['parts'])} "
         f"(stubs {sum(p['stub_supports'] for p in st['parts'])}), "
         f"pruned {st['pruned_mm3']:.3f} mm³, islands ≥ 3 px "
-        f"{sum(1 for i in setup.islands if i.pixels >= 3)}"
+        f"{sum(1 for i in setup.islands if i.pixels >= SPECK_PX)}"
     )
     if a.build:
         with tempfile.TemporaryDirectory() as d:

@@ -29,6 +29,7 @@ from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord, out
 from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
+from dlpprep.limits import MIN_FEATURE_PX
 from dlpprep.placement import orientation_matrix, place
 from dlpprep.plate import plate_setup, uses_plate
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
@@ -41,8 +42,6 @@ from dlpprep.safety import (
     worker_signals,
 )
 from dlpprep.slicer import ImplicitShape, Shape, Slicer, SliceSetup
-
-MIN_FEATURE_PX = 3  # vendor guidance: features ≥ 3 × pixel
 
 
 @dataclass

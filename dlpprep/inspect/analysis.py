@@ -28,9 +28,9 @@ from dlpprep.inspect.curing import ExposureCheck
 from dlpprep.inspect.features import FeatureSizes
 from dlpprep.inspect.readers import Archive
 from dlpprep.islands import Island, floating, plain_kind
+from dlpprep.limits import MIN_FEATURE_PX
 
 MONTAGE_LAYERS = 12
-MIN_FEATURE_PX = 3
 
 
 def island_json(i: Island) -> dict[str, Any]:
