@@ -12,7 +12,7 @@ import math
 
 from dlpprep.design import gyroid as gy
 from dlpprep.design.calibration import DIAG_111, POROSITY_RANGE
-from dlpprep.design.lattices import register_family
+from dlpprep.design.lattices.registry import register_family
 from dlpprep.design.tpms import TrigPolynomial
 
 GYROID = TrigPolynomial(

@@ -8,7 +8,7 @@ the measured sphere/chord table (``python -m dlpprep.design.spheres iwp`` regene
 from __future__ import annotations
 
 from dlpprep.design.calibration import FeatureLine
-from dlpprep.design.lattices import register_family
+from dlpprep.design.lattices.registry import register_family
 from dlpprep.design.tpms import TrigPolynomial, term
 
 IWP = TrigPolynomial(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from dlpprep.design.calibration import FeatureLine
-from dlpprep.design.lattices import register_family
+from dlpprep.design.lattices.registry import register_family
 from dlpprep.design.tpms import TrigPolynomial, term
 
 SCHWARZ_D = TrigPolynomial(
