@@ -93,10 +93,8 @@ def shape_from_spec(spec: JobSpec, base_dir: Path) -> Shape:
         return ImplicitShape(Cylinder(o.cylinder.diameter_mm, o.cylinder.height_mm))
     if kind == "ellipsoid":
         return ImplicitShape(Ellipsoid(tuple(o.ellipsoid.size_mm)))
-    try:
-        from dlpprep.design.mesh import load_mesh_shape
-    except ModuleNotFoundError as e:  # pragma: no cover - until mesh support lands
-        raise JobError("mesh objects are not supported by this build", field="object.mesh") from e
+    from dlpprep.design.mesh import load_mesh_shape
+
     return load_mesh_shape(o.mesh, base_dir)
 
 

@@ -11,7 +11,7 @@ Masks are 8-bit: 255 solid, 0 void; with anti-aliasing, grey levels are pixel co
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -132,7 +132,6 @@ class SliceSetup:
     skin_mm: float = 0.0  # solid shell under the object's surface (dlpprep.design.skin)
     skin_faces: tuple[str, ...] = ("top", "bottom", "sides")
     grade: Any = None  # dlpprep.design.grading.Grade: C varying in space, N fixed
-    extra: dict = field(default_factory=dict)
 
     @property
     def layer_count(self) -> int:

@@ -23,8 +23,6 @@ import numpy as np
 from dlpprep.asprinted.dose import DoseModel
 from dlpprep.asprinted.simulate import THRESHOLD
 
-KINDS = ("print-through", "irradiance")
-
 
 def dark_layers(doses: tuple[float, ...], a: float, ec: float) -> tuple[int, ...]:
     """m(n) for n = 1 … len(doses): roof layers to leave dark under a roof of n layers whose

@@ -10,20 +10,14 @@ from dlpprep.errors import JobError
 from dlpprep.export.chitubox import ChituboxZipWriter
 from dlpprep.export.common import ArchiveMeta, ArchiveTotals, ArchiveWriter, LayerRecord
 from dlpprep.export.folder import PngFolderWriter
+from dlpprep.export.sl1 import Sl1Writer
 from dlpprep.safety import safe_file_stem
 
 WRITERS: dict[str, type[ArchiveWriter]] = {
     "zip": ChituboxZipWriter,
     "png": PngFolderWriter,
+    "sl1": Sl1Writer,
 }
-
-try:  # the SL1 writer lives in its own module
-    from dlpprep.export.sl1 import Sl1Writer
-
-    WRITERS["sl1"] = Sl1Writer
-except ModuleNotFoundError as _e:  # pragma: no cover - until the module exists
-    if _e.name != "dlpprep.export.sl1":
-        raise
 
 # file extensions that name a format; a PNG folder has none of these
 EXTENSIONS: dict[str, str] = {".zip": "zip", ".sl1": "sl1", ".sl1s": "sl1"}

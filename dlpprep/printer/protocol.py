@@ -346,10 +346,6 @@ class MarlinLink:
         """Wait until every queued line is acknowledged."""
         self._pump(self._idle)
 
-    @property
-    def next_line_number(self) -> int:
-        return self._next_n
-
     def expose(self, on_cmd: str, seconds: float, off_cmd: str, *, slack_s: float) -> float:
         """Light on for ``seconds`` timed by the host, then off; returns the host-timed length.
 

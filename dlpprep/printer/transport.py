@@ -133,14 +133,6 @@ class SerialTransport:
         del self._buf[:n]
         return out
 
-    def discard_input(self) -> None:
-        """Forget buffered input (before switching protocols)."""
-        self._buf.clear()
-        try:
-            self.port.reset_input_buffer()
-        except (serial.SerialException, OSError):
-            pass
-
     def close(self) -> None:
         try:
             self.port.close()
