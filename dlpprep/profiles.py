@@ -14,7 +14,7 @@ import os
 import re
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -26,6 +26,17 @@ from dlpprep.yamlfile import check_shape, read_yaml
 class _Strict(BaseModel):
     # every number finite (no NaN, no infinity) and, below, within a physical range
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    # keys an older schema had that nothing ever read: accepted and dropped, so older user
+    # profiles and the printer records in older archives' dlpprep.json still load
+    # (docs/profiles.md, "Retired keys"); any other unknown key is an error
+    RETIRED_KEYS: ClassVar[tuple[str, ...]] = ()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict) and any(k in data for k in cls.RETIRED_KEYS):
+            data = {k: v for k, v in data.items() if k not in cls.RETIRED_KEYS}
+        return data
 
 
 Pixels = Annotated[int, Field(gt=0, le=MAX_SIDE_PX)]
@@ -73,7 +84,8 @@ class Build(_Sourced):
 
 
 class Light(_Sourced):
-    wavelength_nm: float = Field(ge=100, le=2000)
+    RETIRED_KEYS = ("wavelength_nm",)
+
     irradiance_mw_dm2: float = Field(
         gt=0, le=1e7, description="irradiance on the build plane, mW/dm²"
     )
@@ -107,11 +119,12 @@ class Motion(_Sourced):
 
 
 class Serial(_Sourced):
+    RETIRED_KEYS = ("protocol",)  # the line protocol (printer/protocol.py) is the only one
+
     baud: int = Field(default=115200, gt=0, le=10_000_000)
     bytesize: Literal[5, 6, 7, 8] = 8
     parity: Literal["N", "E", "O", "M", "S"] = "N"
     stopbits: Literal[1, 2] = 1
-    protocol: Literal["marlin"] = "marlin"
     max_in_flight: int = Field(ge=1, le=1000, default=1)
     timeout_s: float = Field(gt=0, le=86400, default=5.0)
     long_command_timeout_s: float = Field(gt=0, le=86400, default=600.0)
@@ -122,10 +135,11 @@ class Serial(_Sourced):
 
 
 class PrinterProfile(_Strict):
+    RETIRED_KEYS = ("technology",)  # dlpprep slices for bottom-up printers (DLP and MSLA)
+
     id: str
     vendor: str
     model: str
-    technology: Literal["bottom-up-dlp", "top-down-dlp", "msla"] = "bottom-up-dlp"
     notes: str = ""
     projector: Projector
     build: Build

@@ -52,6 +52,25 @@ def test_section_without_source_or_nominal_is_rejected(tmp_path: Path):
         load_printer(str(path))
 
 
+def test_retired_keys_load_and_other_unknown_keys_do_not(tmp_path: Path):
+    """technology, light.wavelength_nm and serial.protocol left the schema (nothing read them):
+    a profile still carrying them loads as before; a misspelt key is still refused."""
+    data = yaml.safe_load((REPO / "profiles/printers/generic-dlp-1080p.yaml").read_text())
+    plain = load_printer("generic-dlp-1080p")
+    data["technology"] = "bottom-up-dlp"
+    data["light"]["wavelength_nm"] = 405
+    data["serial"] = {"protocol": "marlin", "nominal": True}
+    path = tmp_path / "old.yaml"
+    path.write_text(yaml.safe_dump(data))
+    old = load_printer(str(path))
+    assert old.model_dump(exclude={"id"}) == plain.model_dump(exclude={"id"})
+    assert "wavelength_nm" not in old.model_dump()["light"]
+    data["light"]["wavelenght_nm"] = 405
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ProfileError, match=r"light\.wavelenght_nm: unknown key"):
+        load_printer(str(path))
+
+
 def test_user_profile_folder_shadows_and_adds(tmp_path: Path, monkeypatch):
     (tmp_path / "printers").mkdir()
     data = yaml.safe_load((REPO / "profiles/printers/generic-dlp-1080p.yaml").read_text())

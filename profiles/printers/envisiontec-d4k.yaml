@@ -1,6 +1,5 @@
 vendor: EnvisionTEC
 model: D4K (Desktop 4K)
-technology: bottom-up-dlp
 machine_type: EnvisionTEC D4K
 notes: >-
   Build envelope 140 x 83 x 110 mm at 50 um pixels (2800 x 1660 px), as the vendor states for the
@@ -15,7 +14,7 @@ build:
   layer_heights_um: [25, 50, 100]
   source: vendor data sheet, D4K Pro
 light:
-  wavelength_nm: 385
+  # light source 385 nm: the resin's working curve must be measured at it (not read)
   irradiance_mw_dm2: 350
   nominal: true
 exposure:

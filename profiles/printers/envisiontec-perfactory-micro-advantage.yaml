@@ -1,7 +1,6 @@
 # Walker et al. 2017, section 3.3: solid PPF cylinders (50 um layers, 350 mW/dm2, 180 s).
 vendor: EnvisionTEC
 model: Perfactory Micro Advantage
-technology: bottom-up-dlp
 machine_type: EnvisionTEC Perfactory Micro
 notes: >-
   Old SXGA-class Perfactory; the lens sets pixel pitch and field. Resolution and pitch here are
@@ -17,7 +16,7 @@ build:
   layer_heights_um: [25, 50, 100]
   nominal: true
 light:
-  wavelength_nm: 405
+  # light source 405 nm: the resin's working curve must be measured at it (not read)
   irradiance_mw_dm2: 350
   source: Walker et al. 2017, section 3.3 (irradiance = 350 mW/dm2)
 exposure:

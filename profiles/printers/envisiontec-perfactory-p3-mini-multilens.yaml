@@ -1,7 +1,6 @@
 # Walker et al. 2017, section 3.4: porous PPF cubes (50 um layers, 350 mW/dm2, 30 s).
 vendor: EnvisionTEC
 model: Perfactory 3 Mini Multi Lens
-technology: bottom-up-dlp
 machine_type: EnvisionTEC Perfactory P3 Mini
 notes: >-
   The Multi Lens model swaps lenses to trade field for pixel size; this profile is the 60 um-class
@@ -17,7 +16,7 @@ build:
   layer_heights_um: [25, 50, 100]
   nominal: true
 light:
-  wavelength_nm: 405
+  # light source 405 nm: the resin's working curve must be measured at it (not read)
   irradiance_mw_dm2: 350
   source: Walker et al. 2017, section 3.4 (irradiance = 350 mW/dm2)
 exposure:

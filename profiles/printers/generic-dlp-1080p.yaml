@@ -1,7 +1,6 @@
 # A generic full-HD bottom-up DLP printer: the reference machine for benchmarks and examples.
 vendor: Generic
 model: 1080p DLP (50 µm)
-technology: bottom-up-dlp
 machine_type: Generic 1080p DLP
 notes: A typical 1920 x 1080 DLP projector at 50 um pixels. Calibrate pitch and irradiance.
 projector:
@@ -17,7 +16,7 @@ build:
   layer_heights_um: [25, 50, 100]
   nominal: true
 light:
-  wavelength_nm: 405
+  # light source 405 nm: the resin's working curve must be measured at it (not read)
   irradiance_mw_dm2: 350
   nominal: true
 exposure:

@@ -5,7 +5,6 @@
 # dlpprep's frame, so no mirror here (display_mirror_x 1 is already in PrusaSlicer's PNG).
 vendor: Prusa Research
 model: Original Prusa SL1S SPEED
-technology: msla
 machine_type: SL1S
 archive_format: sl1
 archive_suffix: .sl1s    # the SL1S lists only files ending in .sl1s
@@ -24,7 +23,7 @@ build:
   layer_heights_um: [25, 35, 50, 100]
   source: PrusaSlicer 2.5 PrusaResearch.ini (max_print_height 150)
 light:
-  wavelength_nm: 405
+  # light source 405 nm: the resin's working curve must be measured at it (not read)
   irradiance_mw_dm2: 350
   nominal: true
 exposure:
