@@ -15,7 +15,8 @@ import yaml
 from rich.table import Table
 
 from dlpprep.console import counted_bar, err_console, out_console
-from dlpprep.design import LATTICES, design_scaffold
+from dlpprep.design import design_scaffold
+from dlpprep.design.cli_options import lattice_type_option
 from dlpprep.errors import DlpprepError
 from dlpprep.safety import FiniteFloat
 
@@ -34,14 +35,7 @@ def _human_bytes(n: float) -> str:
 @click.option(
     "--porosity", type=FiniteFloat(min=0, min_open=True, max=1), help="void volume fraction, 0..1"
 )
-@click.option(
-    "--type",
-    "type_",
-    default="gyroid",
-    show_default=True,
-    type=click.Choice(sorted(LATTICES)),
-    help="architecture",
-)
+@lattice_type_option
 @click.option(
     "--method",
     default="exact",

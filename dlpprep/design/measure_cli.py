@@ -9,20 +9,14 @@ import click
 from rich.table import Table
 
 from dlpprep.console import counted_bar, err_console, out_console
+from dlpprep.design.cli_options import lattice_type_option
 from dlpprep.design.lattices import LATTICES
 from dlpprep.errors import DlpprepError
 from dlpprep.safety import FiniteFloat, claim_output
 
 
 @click.command()
-@click.option(
-    "--type",
-    "type_",
-    default="gyroid",
-    show_default=True,
-    type=click.Choice(sorted(LATTICES)),
-    help="architecture",
-)
+@lattice_type_option
 @click.option(
     "--grid",
     default=201,
