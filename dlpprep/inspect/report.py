@@ -6,7 +6,6 @@ import base64
 import html
 import io
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -126,13 +125,6 @@ def exposure_png(res: Analysis) -> bytes:
     return _png(fig)
 
 
-def write_preview(res: Analysis, path: str | Path) -> Path:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_bytes(montage_png(res))
-    return p
-
-
 def _img(data: bytes, alt: str) -> str:
     return (
         f'<img alt="{html.escape(alt)}" src="data:image/png;base64,'
@@ -140,18 +132,19 @@ def _img(data: bytes, alt: str) -> str:
     )
 
 
-def report_html(res: Analysis) -> str:
-    d = res.to_dict()
+def _fmt(v, digits: int = 4) -> str:
+    """A table value: – for None, ``digits`` significant digits for a float, else escaped."""
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return html.escape(str(v))
+
+
+def _archive_rows(res: Analysis) -> list[tuple[str, str]]:
+    """Summary rows from the archive and the stack: format, layers, image, exposure, volumes,
+    porosity (designed value alongside), bounding box (mm)."""
     a = res.archive
-    e = html.escape
-
-    def fmt(v, digits=4):
-        if v is None:
-            return "–"
-        if isinstance(v, float):
-            return f"{v:.{digits}g}"
-        return e(str(v))
-
     rows = [
         ("format", f"{a.format} ({a.machine or 'unknown printer'})"),
         (
@@ -174,12 +167,12 @@ def report_html(res: Analysis) -> str:
         ("envelope", f"{res.envelope_volume_mm3:.2f} mm³ (3-D convex hull of the solid)"),
         (
             "porosity",
-            fmt(res.porosity)
+            _fmt(res.porosity)
             + (f" (designed {res.designed['porosity']:.4f})" if "porosity" in res.designed else ""),
         ),
     ]
-    if d["bbox"]:
-        b = d["bbox"]
+    b = res.bbox_mm()
+    if b:
         rows.append(
             (
                 "bounding box",
@@ -189,6 +182,13 @@ def report_html(res: Analysis) -> str:
                 + " mm",
             )
         )
+    return rows
+
+
+def _measured_rows(res: Analysis) -> list[tuple[str, str]]:
+    """Summary rows of the measurements: realised strut and pore (µm, px; designed alongside)
+    and the cure depth of each exposure (µm)."""
+    rows = []
     f = res.features
     if f is not None:
         for what in ("strut", "pore"):
@@ -215,28 +215,49 @@ def report_html(res: Analysis) -> str:
                     f"{r.required_um:.0f} µm)",
                 )
             )
+    return rows
+
+
+def _issues_html(res: Analysis) -> str:
+    """The issues as a red list, or a green line when there are none."""
+    e = html.escape
+    if res.issues:
+        return "<ul class=bad>" + "".join(f"<li>{e(i)}</li>" for i in res.issues) + "</ul>"
+    return "<p class=good>No issues found.</p>"
+
+
+def _islands_html(res: Analysis, limit: int = 50) -> str:
+    """The first ``limit`` islands as a table (layer 1-based, pixels, centroid px); "" if none."""
+    if not res.islands:
+        return ""
+    items = "".join(
+        f"<tr><td>{i.layer + 1}</td><td>{i.pixels}</td><td>{i.centroid_px[0]:.1f}, "
+        f"{i.centroid_px[1]:.1f}</td></tr>"
+        for i in res.islands[:limit]
+    )
+    more = f"<p>… and {len(res.islands) - limit} more</p>" if len(res.islands) > limit else ""
+    return (
+        "<h2>Islands</h2><table class=list><tr><th>layer</th><th>pixels</th>"
+        f"<th>centroid x, y (px)</th></tr>{items}</table>{more}"
+    )
+
+
+def report_html(res: Analysis) -> str:
+    """The self-contained HTML report of an analysis: summary table, issues, figures (layer
+    montage, solid area and exposure per layer) and islands."""
+    e = html.escape
+    name = e(res.archive.path.name)
+    rows = _archive_rows(res) + _measured_rows(res)
     table = "\n".join(
         f"<tr><th>{e(k)}</th><td>{e(v) if isinstance(v, str) else v}</td></tr>" for k, v in rows
     )
-    if res.issues:
-        issues = "<ul class=bad>" + "".join(f"<li>{e(i)}</li>" for i in res.issues) + "</ul>"
-    else:
-        issues = "<p class=good>No issues found.</p>"
-    isl = ""
-    if res.islands:
-        items = "".join(
-            f"<tr><td>{i.layer + 1}</td><td>{i.pixels}</td><td>{i.centroid_px[0]:.1f}, "
-            f"{i.centroid_px[1]:.1f}</td></tr>"
-            for i in res.islands[:50]
-        )
-        more = f"<p>… and {len(res.islands) - 50} more</p>" if len(res.islands) > 50 else ""
-        isl = (
-            "<h2>Islands</h2><table class=list><tr><th>layer</th><th>pixels</th>"
-            f"<th>centroid x, y (px)</th></tr>{items}</table>{more}"
-        )
+    issues = _issues_html(res)
+    montage = _img(montage_png(res), "layer montage")
+    area = _img(area_png(res), "solid area per layer")
+    exposure = _img(exposure_png(res), "exposure plan")
     return f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
-<title>dlpprep inspect: {e(a.path.name)}</title>
+<title>dlpprep inspect: {name}</title>
 <style>
 body {{ font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1000px; color: #222; }}
 h1 {{ font-size: 1.5em; }} h2 {{ font-size: 1.2em; margin-top: 1.6em; }}
@@ -247,25 +268,18 @@ table.list td, table.list th {{ border-bottom: 1px solid #ddd; }}
 .bad li {{ color: #a00; margin: 4px 0; }} .good {{ color: #070; }}
 img {{ max-width: 100%; display: block; margin: 8px 0; }}
 </style></head><body>
-<h1>Print-readiness: {e(a.path.name)}</h1>
+<h1>Print-readiness: {name}</h1>
 <h2>Summary</h2>
 <table>{table}</table>
 <h2>Issues</h2>
 {issues}
 <h2>Layers</h2>
-{_img(montage_png(res), "layer montage")}
+{montage}
 <h2>Solid area per layer</h2>
-{_img(area_png(res), "solid area per layer")}
+{area}
 <h2>Exposure plan</h2>
-{_img(exposure_png(res), "exposure plan")}
-{isl}
+{exposure}
+{_islands_html(res)}
 <p style="color:#888;font-size:0.85em">dlpprep inspect; definitions in docs/inspect.md.</p>
 </body></html>
 """
-
-
-def write_report(res: Analysis, path: str | Path) -> Path:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(report_html(res), encoding="utf-8")
-    return p
