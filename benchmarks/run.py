@@ -368,6 +368,163 @@ def open_layers(path: Path) -> int:
         return sum(1 for n in zf.namelist() if n[:-4].isdigit())
 
 
+def full_frame_job(quick: bool) -> dict:
+    """The near-full-frame box job: 600 layers, or 120 with ``quick`` (30 mm → 6 mm tall)."""
+    job = dict(FULL_FRAME_JOB)
+    if quick:
+        job["object"] = {"box": {"size_mm": [94, 52, 6]}}
+    return job
+
+
+def field_rows(job, out: dict) -> list[tuple[str, str, str]]:
+    """One full-HD layer: separable vs naive field (ms), dlpprep vs Pillow PNG (ms, bytes)."""
+    f = field_timings(job)
+    out["field"] = f
+    return [
+        (
+            "full-HD layer field: separable vs naive trig",
+            f"{f['separable_ms']:.1f} ms vs {f['naive_ms']:.0f} ms",
+            f"{f['naive_ms'] / f['separable_ms']:.0f}× faster",
+        ),
+        (
+            "full-HD mask PNG: dlpprep vs Pillow level 1",
+            f"{f['png_fast_ms']:.1f} ms vs {f['png_pillow_ms']:.1f} ms",
+            f"{f['png_pillow_ms'] / f['png_fast_ms']:.1f}×, "
+            f"{f['png_fast_bytes'] / f['png_pillow_bytes']:.2f}× the bytes",
+        ),
+    ]
+
+
+def binary_rows(tmp: Path, job, quick: bool, out: dict) -> list[tuple[str, str, str]]:
+    """End to end, binary masks, --jobs 2 and 1 (layers/s), against the encoding floors (Pillow
+    and dlpprep PNG + zip on a sample of the same masks, 2 processes)."""
+    p = write_job(tmp, full_frame_job(quick), "full")
+    e2e = run_build(p, tmp / "full.zip", "--jobs", "2", "--no-check")
+    out["build_binary_jobs2"] = e2e
+    e2e1 = run_build(p, tmp / "full1.zip", "--jobs", "1", "--no-check")
+    out["build_binary_jobs1"] = e2e1
+
+    # floors on the same masks (a sample of the job's layers, rendered once)
+    s = Slicer(job.setup)
+    n_floor = 60 if quick else 150
+    _MASKS.extend(s.layer(k) for k in range(0, 600, 600 // n_floor))
+    pil_rate, pil_bytes = encode_floor(_pillow, len(_MASKS))
+    fast_rate, fast_bytes = encode_floor(_fast, len(_MASKS))
+    _MASKS.clear()
+    out["floor_pillow_zip_layers_per_s"] = pil_rate
+    out["floor_fast_zip_layers_per_s"] = fast_rate
+    return [
+        (
+            f"build 1920×1080 binary, {e2e['layers']} layers, --jobs 2",
+            f"{e2e['layers_per_s']:.0f} layers/s",
+            f"{e2e['layers_per_s'] / pil_rate:.1f}× Pillow-encoding the masks",
+        ),
+        (
+            "  same, --jobs 1",
+            f"{e2e1['layers_per_s']:.0f} layers/s",
+            f"jobs 2 is {e2e['layers_per_s'] / e2e1['layers_per_s']:.2f}×",
+        ),
+        (
+            "  floor: Pillow PNG + zip, 2 processes",
+            f"{pil_rate:.0f} layers/s",
+            f"{pil_bytes / 1024:.0f} KB/layer",
+        ),
+        (
+            "  floor: dlpprep PNG + zip, 2 processes",
+            f"{fast_rate:.0f} layers/s",
+            f"{fast_bytes / 1024:.0f} KB/layer; build reaches "
+            f"{e2e['layers_per_s'] / fast_rate:.0%}",
+        ),
+    ]
+
+
+def antialias_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, str, str]]:
+    """End to end with gradient anti-aliasing (layers/s), against the binary build."""
+    job_aa = dict(full_frame_job(quick), slicing={"antialias": "gradient"})
+    if not quick:
+        job_aa["object"] = {"box": {"size_mm": [94, 52, 10]}}
+    p = write_job(tmp, job_aa, "aa")
+    aa = run_build(p, tmp / "aa.zip", "--jobs", "2", "--no-check")
+    out["build_gradient_aa_jobs2"] = aa
+    e2e = out["build_binary_jobs2"]
+    return [
+        (
+            f"build 1920×1080 anti-aliased (gradient), {aa['layers']} layers",
+            f"{aa['layers_per_s']:.0f} layers/s",
+            f"{e2e['layers_per_s'] / aa['layers_per_s']:.1f}× slower than binary",
+        )
+    ]
+
+
+def memory_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, str, str]]:
+    """Peak RSS (MB) of a full-HD build at 200 and 2000 layers (40 and 400 with ``quick``)."""
+    lo, hi = (200, 2000) if not quick else (40, 400)
+    for n in (lo, hi):
+        job_m = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [94, 52, n * 0.05]}})
+        p = write_job(tmp, job_m, f"mem{n}")
+        m = run_build(p, tmp / f"mem{n}.zip", "--jobs", "2", "--no-check")
+        out[f"build_{n}_layers"] = m
+        (tmp / f"mem{n}.zip").unlink()
+    m_lo, m_hi = out[f"build_{lo}_layers"], out[f"build_{hi}_layers"]
+    return [
+        (
+            f"peak RSS, {lo} → {hi} full-HD layers",
+            f"{m_lo['maxrss_mb']:.0f} → {m_hi['maxrss_mb']:.0f} MB",
+            f"+{m_hi['maxrss_mb'] / m_lo['maxrss_mb'] - 1:.1%}; "
+            f"{m_hi['layers_per_s']:.0f} layers/s",
+        )
+    ]
+
+
+def mesh_route_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, str, str]]:
+    """The mesh route (marching cubes + section/fill) for a 10 mm cube vs dlpprep on it (s)."""
+    mr = mesh_route(40 if quick else 100)
+    cube = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [10, 10, 10]}})
+    p = write_job(tmp, cube, "cube")
+    c = run_build(p, tmp / "cube.zip", "--jobs", "2", "--no-check")
+    out["mesh_route"] = mr
+    out["build_cube_10mm"] = c
+    return [
+        (
+            f"10 mm cube: mesh route (marching cubes {mr['triangles'] / 1e6:.1f} M tri + "
+            "section/fill)",
+            f"{mr['total_s']:.1f} s",
+            f"dlpprep build {c['s']:.2f} s: {mr['total_s'] / c['s']:.0f}× faster",
+        )
+    ]
+
+
+def vertebra_rows(tmp: Path, out: dict) -> list[tuple[str, str, str]]:
+    """The vertebra example (a mesh object) on the D4K (layers/s), if the example is there."""
+    vert = REPO / "examples" / "vertebra-L2.yaml"
+    if not vert.exists():
+        return []
+    v = run_build(vert, tmp / "vertebra.zip", "--jobs", "2", "--no-check")
+    out["build_vertebra_d4k"] = v
+    return [
+        (
+            f"vertebra L2 (mesh, 40 k triangles) on D4K 2800×1660, {v['layers']} layers",
+            f"{v['layers_per_s']:.0f} layers/s",
+            f"{v['s']:.1f} s",
+        )
+    ]
+
+
+def report(rows: list[tuple[str, str, str]], out: dict, json_path: str) -> None:
+    """Print the table and write the numbers (without the builds' stderr) as JSON."""
+    w = max(len(r[0]) for r in rows)
+    print(f"{'benchmark':<{w}}  {'result':<22}  ratio / note")
+    for name, res, note in rows:
+        print(f"{name:<{w}}  {res:<22}  {note}")
+    path = Path(json_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for v in out.values():
+        if isinstance(v, dict):
+            v.pop("stderr", None)
+    path.write_text(json.dumps(out, indent=1))
+    print(f"\nJSON: {path}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer layers (a smoke run)")
@@ -376,153 +533,18 @@ def main() -> None:
     out: dict = {"cpu_count": os.cpu_count(), "deflate": DEFLATE_BACKEND}
     tmp = Path(tempfile.mkdtemp(prefix="dlpprep-bench-"))
     atexit.register(shutil.rmtree, tmp, True)  # only what this run made, also on failure
-    rows: list[tuple[str, str, str]] = []
 
     spec, base = parse_job(FULL_FRAME_JOB, tmp)
     job = resolve(spec, tmp)
-    f = field_timings(job)
-    out["field"] = f
-    rows.append(
-        (
-            "full-HD layer field: separable vs naive trig",
-            f"{f['separable_ms']:.1f} ms vs {f['naive_ms']:.0f} ms",
-            f"{f['naive_ms'] / f['separable_ms']:.0f}× faster",
-        )
-    )
-    rows.append(
-        (
-            "full-HD mask PNG: dlpprep vs Pillow level 1",
-            f"{f['png_fast_ms']:.1f} ms vs {f['png_pillow_ms']:.1f} ms",
-            f"{f['png_pillow_ms'] / f['png_fast_ms']:.1f}×, "
-            f"{f['png_fast_bytes'] / f['png_pillow_bytes']:.2f}× the bytes",
-        )
-    )
-
-    # end to end, binary, 600 layers (--quick: 30 mm → 6 mm)
-    job_full = dict(FULL_FRAME_JOB)
-    if args.quick:
-        job_full["object"] = {"box": {"size_mm": [94, 52, 6]}}
-    p = write_job(tmp, job_full, "full")
-    e2e = run_build(p, tmp / "full.zip", "--jobs", "2", "--no-check")
-    out["build_binary_jobs2"] = e2e
-    e2e1 = run_build(p, tmp / "full1.zip", "--jobs", "1", "--no-check")
-    out["build_binary_jobs1"] = e2e1
-
-    # floors on the same masks (a sample of the job's layers, rendered once)
-    s = Slicer(job.setup)
-    n_floor = 60 if args.quick else 150
-    _MASKS.extend(s.layer(k) for k in range(0, 600, 600 // n_floor))
-    pil_rate, pil_bytes = encode_floor(_pillow, len(_MASKS))
-    fast_rate, fast_bytes = encode_floor(_fast, len(_MASKS))
-    _MASKS.clear()
-    out["floor_pillow_zip_layers_per_s"] = pil_rate
-    out["floor_fast_zip_layers_per_s"] = fast_rate
-    rows.append(
-        (
-            f"build 1920×1080 binary, {e2e['layers']} layers, --jobs 2",
-            f"{e2e['layers_per_s']:.0f} layers/s",
-            f"{e2e['layers_per_s'] / pil_rate:.1f}× Pillow-encoding the masks",
-        )
-    )
-    rows.append(
-        (
-            "  same, --jobs 1",
-            f"{e2e1['layers_per_s']:.0f} layers/s",
-            f"jobs 2 is {e2e['layers_per_s'] / e2e1['layers_per_s']:.2f}×",
-        )
-    )
-    rows.append(
-        (
-            "  floor: Pillow PNG + zip, 2 processes",
-            f"{pil_rate:.0f} layers/s",
-            f"{pil_bytes / 1024:.0f} KB/layer",
-        )
-    )
-    rows.append(
-        (
-            "  floor: dlpprep PNG + zip, 2 processes",
-            f"{fast_rate:.0f} layers/s",
-            f"{fast_bytes / 1024:.0f} KB/layer; build reaches "
-            f"{e2e['layers_per_s'] / fast_rate:.0%}",
-        )
-    )
-
-    # anti-aliased
-    job_aa = dict(job_full, slicing={"antialias": "gradient"})
-    if not args.quick:
-        job_aa["object"] = {"box": {"size_mm": [94, 52, 10]}}
-    p = write_job(tmp, job_aa, "aa")
-    aa = run_build(p, tmp / "aa.zip", "--jobs", "2", "--no-check")
-    out["build_gradient_aa_jobs2"] = aa
-    rows.append(
-        (
-            f"build 1920×1080 anti-aliased (gradient), {aa['layers']} layers",
-            f"{aa['layers_per_s']:.0f} layers/s",
-            f"{e2e['layers_per_s'] / aa['layers_per_s']:.1f}× slower than binary",
-        )
-    )
-
-    # memory: 200 vs 2000 layers
-    for n in (200, 2000) if not args.quick else (40, 400):
-        job_m = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [94, 52, n * 0.05]}})
-        p = write_job(tmp, job_m, f"mem{n}")
-        m = run_build(p, tmp / f"mem{n}.zip", "--jobs", "2", "--no-check")
-        out[f"build_{n}_layers"] = m
-        (tmp / f"mem{n}.zip").unlink()
-    lo, hi = (200, 2000) if not args.quick else (40, 400)
-    m_lo, m_hi = out[f"build_{lo}_layers"], out[f"build_{hi}_layers"]
-    rows.append(
-        (
-            f"peak RSS, {lo} → {hi} full-HD layers",
-            f"{m_lo['maxrss_mb']:.0f} → {m_hi['maxrss_mb']:.0f} MB",
-            f"+{m_hi['maxrss_mb'] / m_lo['maxrss_mb'] - 1:.1%}; "
-            f"{m_hi['layers_per_s']:.0f} layers/s",
-        )
-    )
-
-    # mesh route for the 10 mm cube vs dlpprep on the same cube
-    mr = mesh_route(40 if args.quick else 100)
-    cube = dict(FULL_FRAME_JOB, object={"box": {"size_mm": [10, 10, 10]}})
-    p = write_job(tmp, cube, "cube")
-    c = run_build(p, tmp / "cube.zip", "--jobs", "2", "--no-check")
-    out["mesh_route"] = mr
-    out["build_cube_10mm"] = c
-    rows.append(
-        (
-            f"10 mm cube: mesh route (marching cubes {mr['triangles'] / 1e6:.1f} M tri + "
-            "section/fill)",
-            f"{mr['total_s']:.1f} s",
-            f"dlpprep build {c['s']:.2f} s: {mr['total_s'] / c['s']:.0f}× faster",
-        )
-    )
-
-    # vertebra (mesh object) on the D4K
-    vert = REPO / "examples" / "vertebra-L2.yaml"
-    if vert.exists():
-        v = run_build(vert, tmp / "vertebra.zip", "--jobs", "2", "--no-check")
-        out["build_vertebra_d4k"] = v
-        rows.append(
-            (
-                f"vertebra L2 (mesh, 40 k triangles) on D4K 2800×1660, {v['layers']} layers",
-                f"{v['layers_per_s']:.0f} layers/s",
-                f"{v['s']:.1f} s",
-            )
-        )
-
+    rows = field_rows(job, out)
+    rows += binary_rows(tmp, job, args.quick, out)
+    rows += antialias_rows(tmp, args.quick, out)
+    rows += memory_rows(tmp, args.quick, out)
+    rows += mesh_route_rows(tmp, args.quick, out)
+    rows += vertebra_rows(tmp, out)
     rows += frame_and_grey_rows(tmp, args.quick, out)
     rows += check_rows(tmp, args.quick, out, tmp / "full.zip", tmp / "vertebra.zip")
-
-    w = max(len(r[0]) for r in rows)
-    print(f"{'benchmark':<{w}}  {'result':<22}  ratio / note")
-    for name, res, note in rows:
-        print(f"{name:<{w}}  {res:<22}  {note}")
-    path = Path(args.json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    for v in out.values():
-        if isinstance(v, dict):
-            v.pop("stderr", None)
-    path.write_text(json.dumps(out, indent=1))
-    print(f"\nJSON: {path}")
+    report(rows, out, args.json)
 
 
 if __name__ == "__main__":
