@@ -27,6 +27,7 @@ from dlpprep.export import FORMATS, ArchiveMeta, ArchiveTotals, LayerRecord, out
 from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
+from dlpprep.limits import MIN_FEATURE_PX
 from dlpprep.plate import PlateSetup, PlateSlicer, plate_setup
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
 from dlpprep.safety import (
@@ -38,8 +39,6 @@ from dlpprep.safety import (
     worker_signals,
 )
 from dlpprep.slicer import Slicer
-
-MIN_FEATURE_PX = 3  # vendor guidance: features ≥ 3 × pixel
 
 
 @dataclass

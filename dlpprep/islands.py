@@ -1,18 +1,23 @@
-"""Islands: solid that starts in mid-air on a layer, found and classified layer by layer.
+"""Islands: solid that starts in mid-air on a layer, found and classified layer by layer. The
+one owner of island finding (:func:`floating` for ``inspect``'s read-back, :class:`LayerComponents`
+for the plate, :func:`classify_layer` for the build's workers) and of the :class:`Island` record.
 
 An island (as UVtools defines it) is a connected region of layer k (8-connected pixels) with no
 pixel over solid of layer k−1: printed bottom-up, it has nothing to hang from and sticks to the
 vat. Layer 0 stands on the platform and has none. Classes, from what the object's envelope (its
 implicit inside test, without the lattice) says about the pixels:
 
-- ``speck``: under 3 pixels (below the minimum printable feature, vendor guidance);
+- ``speck``: under ``SPECK_PX`` = 3 pixels in all (below the minimum printable feature, vendor
+  guidance);
 - ``overhang``: the object's own envelope starts here (an unsupported outer overhang or lowest
   point: supports belong under it);
 - ``boundary-stub``: a lattice strut cut by the object's wall, starting at the wall (within
   ``band_mm`` of the envelope surface);
 - ``interior``: anything else (a lattice island inside the object).
 
-Without an envelope (reading an archive) the classes are ``speck`` and ``island``.
+Without an envelope (reading an archive) the classes are ``speck`` and ``island``
+(:func:`plain_kind`). ``inspect`` also counts a component resting on fewer than
+``min_support_px`` pixels below as an island.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -31,43 +37,101 @@ def _ndimage():
     return ndimage
 
 
-SPECK_PX = 3
-EIGHT = np.ones((3, 3), dtype=bool)
+SPECK_PX = 3  # pixels (a count, an area): an island smaller than this is a speck
+EIGHT = np.ones((3, 3), dtype=bool)  # 8-connectivity, as UVtools' contour-based detection
 
 
 @dataclass(frozen=True)
 class Island:
+    """One island: solid of layer ``layer`` (0-based) resting on nothing below.
+
+    The build's classifier knows its first pixel (``row``, ``col``: window pixels, raster
+    order) and ``part``; ``inspect`` reading an archive back measures its ``centroid_px``
+    instead ((x, y) = (column, row) in image pixels). ``kind``: see the module docstring."""
+
     layer: int
     pixels: int
     kind: str
-    row: int  # first pixel (window row, col) for locating it
-    col: int
+    row: int | None = None  # first pixel (window row, col) for locating it
+    col: int | None = None
     part: str | None = None
+    centroid_px: tuple[float, float] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record (dlpprep.json): the fields known, ``row``/``col`` and ``centroid_px``
+        only when set."""
+        out: dict[str, Any] = {"layer": self.layer, "pixels": self.pixels, "kind": self.kind}
+        if self.row is not None:
+            out.update(row=self.row, col=self.col)
+        out["part"] = self.part
+        if self.centroid_px is not None:
+            out["centroid_px"] = list(self.centroid_px)
+        return out
+
+
+def plain_kind(pixels: int) -> str:
+    """The class of an island of ``pixels`` pixels without an envelope: speck or island."""
+    return "speck" if pixels < SPECK_PX else "island"
+
+
+def _label(
+    cur: np.ndarray, prev: np.ndarray | None, min_support_px: int = 1
+) -> tuple[np.ndarray, int, np.ndarray]:
+    """Labels of ``cur`` (8-connected), their count and the ids of the components resting on
+    fewer than ``min_support_px`` pixels of ``prev`` (none when ``prev`` is None)."""
+    labels, n = _ndimage().label(cur, structure=EIGHT)
+    if n == 0 or prev is None:
+        return labels, n, np.zeros(0, dtype=np.int64)
+    support = np.bincount(labels[prev & cur], minlength=n + 1)
+    return labels, n, np.flatnonzero(support[1:] < min_support_px) + 1
 
 
 def unsupported(cur: np.ndarray, prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """Labels of ``cur`` (8-connected) and the ids of components with no pixel over ``prev``."""
-    labels, n = _ndimage().label(cur, structure=EIGHT)
-    if n == 0:
-        return labels, np.zeros(0, dtype=np.int64)
-    if prev is None:
-        return labels, np.zeros(0, dtype=np.int64)
-    touched = np.zeros(n + 1, dtype=bool)
-    touched[labels[prev & cur]] = True
-    ids = np.flatnonzero(~touched[1:]) + 1
+    labels, _, ids = _label(cur, prev)
     return labels, ids
 
 
-def prune_layer(cur: np.ndarray, kept_prev: np.ndarray | None) -> np.ndarray:
-    """The part of ``cur`` connected to what was kept on the layer below (all of layer 0)."""
-    if kept_prev is None:
-        return cur.copy()
-    labels, ids = unsupported(cur, kept_prev)
-    if len(ids) == 0:
-        return cur.copy()
-    drop = np.zeros(labels.max() + 1, dtype=bool)
-    drop[ids] = True
-    return cur & ~drop[labels]
+def floating(
+    solid: np.ndarray,
+    below: np.ndarray | None,
+    min_support_px: int = 1,
+    pixels: list | None = None,
+) -> list[tuple[int, tuple[float, float]]]:
+    """Connected components (8-connected) of ``solid`` resting on fewer than ``min_support_px``
+    solid pixels of the layer ``below`` (UVtools' island): (pixels, centroid (x, y) in pixels,
+    pixel (i, j) covering [j, j+1) × [i, i+1)), in raster order of each island's first pixel.
+    ``pixels``, if given, receives the flat indices of the islands' pixels and a component
+    number for each (same number, same island).
+
+    With ``min_support_px`` 1 only the layer's new pixels are joined (:class:`LayerComponents`:
+    an island lies wholly in them), not the whole window, whose labelling scan costs ~5 ns a
+    pixel however little is solid: the vertebra's inspect 40.9 → 20.6 s of CPU (measured)."""
+    if below is None or not solid.any():
+        return []
+    if min_support_px <= 1:  # one pixel over solid holds it: only the new pixels are joined
+        comps = LayerComponents(solid, below, whole=True)  # callers pass the solid's crop
+        ids = comps.free()[1]
+        if ids.size == 0:
+            return []
+        idx, n, floating_ids = comps.free_mask_flat(), comps.count, np.unique(ids)
+    else:
+        lab, n, floating_ids = _label(solid, below, min_support_px)
+        if floating_ids.size == 0:
+            return []
+        is_float = np.zeros(n + 1, dtype=bool)
+        is_float[floating_ids] = True
+        idx = np.flatnonzero(solid)
+        ids = lab.ravel()[idx]
+        keep = is_float[ids]
+        idx, ids = idx[keep], ids[keep]
+    size = np.bincount(ids, minlength=n + 1)
+    if pixels is not None:
+        pixels.append((idx, ids))
+    rows, cols = np.divmod(idx, solid.shape[1])
+    sy = np.bincount(ids, weights=rows + 0.5, minlength=n + 1)
+    sx = np.bincount(ids, weights=cols + 0.5, minlength=n + 1)
+    return [(int(size[i]), (float(sx[i] / size[i]), float(sy[i] / size[i]))) for i in floating_ids]
 
 
 class LayerComponents:
@@ -81,9 +145,14 @@ class LayerComponents:
     in raster order of their first pixel, as ``scipy.ndimage.label`` numbers them. A
     component is *held* once any of its pixels touches solid passed to :meth:`hold`."""
 
-    def __init__(self, cur: np.ndarray, below: np.ndarray | None):
+    def __init__(self, cur: np.ndarray, below: np.ndarray | None, whole: bool = False):
+        """``whole``: work on all of ``cur`` instead of first finding its solid's bounding box
+        (the same components; for a layer already cropped to its solid, as inspect's)."""
         self.shape = cur.shape
-        rows, cols = np.flatnonzero(cur.any(1)), np.flatnonzero(cur.any(0))
+        if whole:
+            rows, cols = range(cur.shape[0]), range(cur.shape[1])
+        else:
+            rows, cols = np.flatnonzero(cur.any(1)), np.flatnonzero(cur.any(0))
         if len(rows):
             self.box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
         else:
@@ -92,30 +161,33 @@ class LayerComponents:
         self._w = max(1, c.shape[1])
         idx = np.zeros(0, dtype=np.int64)
         if below is not None:  # (the first layer stands on the platform: nothing is free)
-            idx = np.flatnonzero(c & ~below[self.box])
+            idx = np.flatnonzero(np.greater(c, below[self.box]))  # c and not below
         self._idx, self._lab, self.count = idx, np.zeros(len(idx), dtype=np.int64), 0
         self.held = np.ones(1, dtype=bool)
         if len(idx):
             self._label_new(c, below[self.box])
 
     def _label_new(self, c: np.ndarray, b: np.ndarray) -> None:
-        """Components of the new pixels; held where one has an 8-neighbour on ``c & b``."""
+        """Components of the new pixels; held where one has an 8-neighbour on ``c & b``.
+
+        Neighbours are looked up by flat index (one gather per direction, rows' ends masked),
+        new-new pairs joined by binary search in the sorted new indices."""
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
         idx, (h, w) = self._idx, c.shape
         r, cc = np.divmod(idx, w)
+        cf, bf = c.ravel(), b.ravel()
         src, dst, on_old = [], [], []
         for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1), (0, -1), (-1, 1), (-1, 0), (-1, -1)):
-            rr, c2 = r + dr, cc + dc
-            ok = np.flatnonzero((rr >= 0) & (rr < h) & (c2 >= 0) & (c2 < w))
-            rr, c2 = rr[ok], c2[ok]
-            cv, bv = c[rr, c2], b[rr, c2]
+            ok = np.flatnonzero((r + dr >= 0) & (r + dr < h) & (cc + dc >= 0) & (cc + dc < w))
+            q = idx[ok] + (dr * w + dc)
+            cv, bv = cf[q], bf[q]
             on_old.append(ok[cv & bv])
             if dr > 0 or (dr == 0 and dc > 0):  # each new-new pair once
                 nw = cv & ~bv
                 src.append(ok[nw])
-                dst.append(np.searchsorted(idx, (rr * w + c2)[nw]))
+                dst.append(np.searchsorted(idx, q[nw]))
         n = len(idx)
         s, d = np.concatenate(src), np.concatenate(dst)
         graph = coo_matrix((np.ones(len(s), dtype=np.int8), (s, d)), shape=(n, n))
