@@ -471,6 +471,7 @@ def build(
         plan=job.plan,
         resin_name=job.resin.name if job.resin else None,
         info=job.info(),
+        resin_density_g_ml=job.resin.density_g_ml if job.resin else None,
     )
     check_frame(pr.resolution, "--jobs", processes=min(jobs, max(1, n)))  # before allocating
     writer = FORMATS[job.format].writer(job.output, meta)

@@ -13,7 +13,7 @@ from PIL import Image
 
 from dlpprep.inspect import open_archive
 
-from .conftest import run_cli, small_printer
+from .conftest import REPO, run_cli, small_printer
 
 
 def uvtools_header(gcode: str) -> dict[str, str]:
@@ -106,3 +106,16 @@ def test_one_run_gcode_parser_for_inspect_and_printer():
     ]
     with pytest.raises(ArchiveError, match="LAYER_START"):
         parse_gcode(plain)
+
+
+def test_header_weight_is_volume_times_the_resin_profiles_density(tmp_path, write_job):
+    """The header's weight (g) is its volume (ml) times the job's resin density, read from
+    the resin profile (1.45 g/ml here), not a fixed 1.1."""
+    resin = (REPO / "profiles" / "resins" / "standard-grey.yaml").read_text(encoding="utf-8")
+    (tmp_path / "dense.yaml").write_text(
+        resin.replace("density_g_ml: 1.1", "density_g_ml: 1.45"), encoding="utf-8"
+    )
+    out = _build(tmp_path, write_job, "dense", resin="dense.yaml")
+    header = uvtools_header(zipfile.ZipFile(out).read("run.gcode").decode("ascii"))
+    ml = float(header["volume"])
+    assert ml > 0 and float(header["weight"]) == pytest.approx(ml * 1.45, abs=1e-4)

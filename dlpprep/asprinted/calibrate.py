@@ -168,7 +168,16 @@ def windowpane_job(
     plan = PanePlan(doses[0][0], 0, doses[0][0], 0, times_s=tuple(t for t, _ in doses))
     layer_mm = min(printer.build.layer_heights_um) / 1000.0
     info = {"calibration": {"kind": "windowpane", "resin": resin.id, "panes": []}}
-    meta = ArchiveMeta(f"windowpane-{resin.id}", printer, layer_mm, panes, plan, resin.name, info)
+    meta = ArchiveMeta(
+        f"windowpane-{resin.id}",
+        printer,
+        layer_mm,
+        panes,
+        plan,
+        resin.name,
+        info,
+        resin_density_g_ml=resin.density_g_ml,
+    )
     result, records, top = [], [], np.full((ry, rx), -1, dtype=np.int32)
     writer = FORMATS[fmt].writer(output, meta)
     try:

@@ -83,6 +83,8 @@ HEADER_KEYS = (
 )
 PREVIEWS = (("preview.png", (954, 850)), ("preview_cropping.png", (168, 150)))
 
+TYPICAL_RESIN_DENSITY_G_ML = 1.1  # the header's weight (g) when the job names no resin
+
 
 def header_text(value: str) -> str:
     """A header value every reader reads whole: ASCII (accents dropped), one line, no ``:``
@@ -144,7 +146,7 @@ def gcode_header(meta: ArchiveMeta, totals: ArchiveTotals) -> dict[str, str]:
         "estimatedPrintTime": fmt_num(totals.print_time_s, 1),
         "volume": fmt_num(ml, 4),
         "resin": header_text(m.resin_name or "") or "normal",
-        "weight": fmt_num(ml * 1.1, 4),
+        "weight": fmt_num(ml * (m.resin_density_g_ml or TYPICAL_RESIN_DENSITY_G_ML), 4),
         "layerHeight": fmt_num(m.layer_mm, 4),
         "resolutionX": str(rx),
         "resolutionY": str(ry),

@@ -81,6 +81,7 @@ class ArchiveMeta:
     plan: ExposurePlan
     resin_name: str | None = None
     info: dict[str, Any] = field(default_factory=dict)  # job, design, placement for dlpprep.json
+    resin_density_g_ml: float | None = None  # the resin profile's; None: no resin named
 
 
 @dataclass
