@@ -179,8 +179,15 @@ class LayerComponents:
         r, cc = np.divmod(idx, w)
         cf, bf = c.ravel(), b.ravel()
         src, dst, on_old = [], [], []
+        inside_r = {-1: r > 0, 1: r < h - 1}  # a neighbour row / column exists that way
+        inside_c = {-1: cc > 0, 1: cc < w - 1}
         for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1), (0, -1), (-1, 1), (-1, 0), (-1, -1)):
-            ok = np.flatnonzero((r + dr >= 0) & (r + dr < h) & (cc + dc >= 0) & (cc + dc < w))
+            if dr == 0:
+                ok = np.flatnonzero(inside_c[dc])
+            elif dc == 0:
+                ok = np.flatnonzero(inside_r[dr])
+            else:
+                ok = np.flatnonzero(inside_r[dr] & inside_c[dc])
             q = idx[ok] + (dr * w + dc)
             cv, bv = cf[q], bf[q]
             on_old.append(ok[cv & bv])
