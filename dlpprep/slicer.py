@@ -23,6 +23,7 @@ from dlpprep.placement import Placement
 from dlpprep.profiles import PrinterProfile
 
 TILE_BYTES = 1 << 18  # float32 field tile of the binary path: fits in L2 with its output
+AA_TILE_BYTES = 1 << 18  # float32 field tile of the anti-aliased path (it keeps a few)
 
 
 class Shape(Protocol):
@@ -183,8 +184,6 @@ class Slicer:
         sep = separable_layer(
             d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=derivatives
         )
-        if derivatives == "sparse":
-            return self._lattice_sparse(sep, z, xs, ys)
         g = sep.value()
         level = np.float32(d.level_constant) if s.grade is None else self._graded_level(z, xs, ys)
         sheet = d.field_form == "sheet"  # |g| − t: a wall around the zero surface
@@ -199,40 +198,6 @@ class Slicer:
                 gy *= sign
             return g, gx, gy
         return g
-
-    def _lattice_sparse(self, sep, z: float, xs: np.ndarray, ys: np.ndarray):
-        """The field on the grid, a bound on half its change across a pixel, and its x/y
-        derivatives at given flat indices only (anti-aliasing needs them near edges alone)."""
-        s, d = self.setup, self.setup.design
-        g = sep.value()
-        raw_at = None
-        sheet = d.field_form == "sheet"
-        if sheet:
-            raw = g.copy()
-            raw_at = raw.ravel().__getitem__
-            np.abs(g, out=g)
-        g -= np.float32(d.level_constant) if s.grade is None else self._graded_level(z, xs, ys)
-        # |∂g/∂x| ≤ Σ_r |u_ir|·max|dv_r| for row i and ≤ Σ_r max|u_r|·|dv_rj| for column j
-        # (likewise ∂g/∂y): half g's change across a pixel is under both bounds; inflated by
-        # 1e-3 so that float32 rounding of the derivatives cannot step over them
-        au, adu, av, adv = np.abs(sep.u), np.abs(sep.du), np.abs(sep.v), np.abs(sep.dv)
-        hx, hy = 0.5 * self.px * 1.001, 0.5 * self.py * 1.001
-        row = hx * (au @ adv.max(axis=1)) + hy * (adu @ av.max(axis=1))
-        col = hx * (au.max(axis=0) @ adv) + hy * (adu.max(axis=0) @ av)
-        half_bound = (row.astype(np.float32)[:, None], col.astype(np.float32)[None, :])
-
-        # the derivative fields as two more small matrix products (cheaper than gathering
-        # the factors per pixel), read only where needed
-        gx_full, gy_full = sep.grad_xy()
-
-        def grad_at(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            gx, gy = gx_full.ravel()[idx], gy_full.ravel()[idx]
-            if raw_at is not None:
-                sign = np.sign(raw_at(idx))
-                gx, gy = gx * sign, gy * sign
-            return gx.astype(np.float32, copy=False), gy.astype(np.float32, copy=False)
-
-        return g, half_bound, grad_at
 
     def _graded_level(self, z: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """Level constant of a graded design on the grid: (1, 1) per layer, else (H, W)-ish."""
@@ -342,45 +307,50 @@ class Slicer:
         """The implicit-object branch of :meth:`_coverage_gradient`, straight to 8 bits.
 
         Every pixel no edge crosses is 0 or 255, so only crossed pixels carry a float
-        coverage (same formulas, same float32 values, so the same bytes); a separable object
-        (box) has its wall on its rectangle's border rows and columns alone.
+        coverage (same formulas and float32 values as :meth:`_coverage_gradient`). The
+        lattice is evaluated in cache-sized row tiles of the object's section (its bounding
+        rectangle plus one pixel), field and derivatives together, so nothing window-sized
+        is float (:meth:`_lattice_tiles_u8`). A separable object (box) has its wall on its
+        rectangle's border rows and columns alone.
         """
         xs, ys, px, py = self.xs, self.ys, self.px, self.py
         shape, pl, hw = self.setup.shape, self.setup.placement, (len(self.ys), len(self.xs))
-        g, (row_b, col_b), grad_at = self.lattice_value(z, xs, ys, derivatives="sparse")
-        out = np.less(g, 0).view(np.uint8)
-        ag = np.abs(g)
-        cand = np.flatnonzero(np.less(ag, row_b) & np.less(ag, col_b))
-        del ag
-        gxc, gyc = grad_at(cand)
-        gc = g.ravel()[cand]
-        hit = np.abs(gc) < (np.abs(gxc) * np.float32(0.5 * px) + np.abs(gyc) * np.float32(0.5 * py))
-        cand, area = cand[hit], _pixel_area(gc[hit], gxc[hit], gyc[hit], px, py)
-        out *= np.uint8(255)
-        out.ravel()[cand] = _to_u8(area)
-        if skin is not None:
-            out[skin] = 255
+        out = np.zeros(hw, dtype=np.uint8)
         rect = self._inside_rect(z)
+        inside = None
+        if rect is False:
+            return out
         if rect is None:
             inside = np.ascontiguousarray(self.object_inside(z, xs, ys))
             band = np.flatnonzero(sign_band(inside))
-            out *= inside
-        elif rect is False:
-            band = np.zeros(0, dtype=np.int64)
-            out[...] = 0
+            rows, cols = np.flatnonzero(inside.any(axis=1)), np.flatnonzero(inside.any(axis=0))
+            if rows.size == 0:
+                return out
+            region = (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1)
         else:
             band = _rect_band(rect, *hw)
+            region = rect
+        # the lattice on the section's rectangle and one pixel round it (the band reaches
+        # one pixel out); everything else is cut to 0 by the object
+        r0, r1 = max(0, int(region[0]) - 1), min(hw[0], int(region[1]) + 1)
+        c0, c1 = max(0, int(region[2]) - 1), min(hw[1], int(region[3]) + 1)
+        band_g, band_area, band_grad = self._lattice_tiles_u8(z, out, (r0, r1, c0, c1), band)
+        if skin is not None:
+            out[skin] = 255
+        if inside is not None:
+            out *= inside
+        else:
             _zero_outside(out, rect)
         # the lattice's own coverage at the band pixels (before the object cut it)
-        pos = np.minimum(np.searchsorted(cand, band), max(0, cand.size - 1))
-        in_cand = (cand[pos] == band) if cand.size else np.zeros(band.size, dtype=bool)
-        lat = (g.ravel()[band] < 0).astype(np.float32)
-        lat[in_cand] = area[pos[in_cand]]
+        in_cand = ~np.isnan(band_area)
+        lat = (band_g < 0).astype(np.float32)
+        lat[in_cand] = band_area[in_cand]
         if skin is not None:
             sk = skin.ravel()[band]
             lat[sk], in_cand = 1.0, in_cand & ~sk
         keep = lat > 0
         idx, lattice_cov, in_cand = band[keep], lat[keep], in_cand[keep]
+        g_b, gx_b, gy_b = band_g[keep], band_grad[0][keep], band_grad[1][keep]
         i, j = np.divmod(idx, hw[1])
         sdf_p, ox, oy = _object_edge(shape, pl, z, xs[j], ys[i], px, py)
         half = np.abs(ox) * np.float32(0.5 * px) + np.abs(oy) * np.float32(0.5 * py)
@@ -391,11 +361,100 @@ class Slicer:
         sel = crossed & in_cand
         both = idx[sel]
         if both.size:  # as in _coverage_gradient: the two tangent half-planes on a sub-grid
-            gx_b, gy_b = grad_at(both)
             out.ravel()[both] = _to_u8(
-                _two_planes(sdf_p[sel], ox[sel], oy[sel], g.ravel()[both], gx_b, gy_b, px, py)
+                _two_planes(sdf_p[sel], ox[sel], oy[sel], g_b[sel], gx_b[sel], gy_b[sel], px, py)
             )
         return out
+
+    def _lattice_tiles_u8(self, z: float, out: np.ndarray, region, band: np.ndarray):
+        """Write the lattice's anti-aliased 8-bit coverage into ``out`` on ``region`` (r0, r1,
+        c0, c1 of the window), by row tiles; return, at the window's flat indices ``band``
+        (sorted, inside the region), the field, the area where an edge crosses (NaN where
+        none does) and the field's x/y derivatives.
+
+        Per tile (~256 KB of float32, in cache): g, ∂g/∂x and ∂g/∂y as three small matrix
+        products, 0/255 from g's sign, and the pixels the tangent line crosses (``|g|`` under
+        half g's change across the pixel) gathered for the area formula, which runs once
+        per layer on all of them. Only the 8-bit output is window-sized."""
+        s, d = self.setup, self.setup.design
+        assert d is not None
+        xs, ys, px, py = self.xs, self.ys, self.px, self.py
+        w = len(xs)
+        r0, r1, c0, c1 = region
+        if s.frame == "machine":
+            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+            c = np.array([0.0, 0.0, z])
+        else:
+            a, b, c = s.placement.layer_affine(z)
+        c = c + np.asarray(s.origin_mm, dtype=float)
+        sep = separable_layer(
+            d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=True
+        )
+        if s.grade is None:
+            level = np.float32(d.level_constant)
+        else:
+            lv = self._graded_level(z, xs, ys)
+            level = np.broadcast_to(lv, (len(ys), w)) if lv.size > 1 else lv.reshape(())
+        sheet = d.field_form == "sheet"  # |g| − t: a wall around the zero surface
+        v, dv = np.ascontiguousarray(sep.v[:, c0:c1]), np.ascontiguousarray(sep.dv[:, c0:c1])
+        wr = c1 - c0
+        step = max(1, AA_TILE_BYTES // (4 * max(1, wr)))
+        buf = np.empty((min(step, max(1, r1 - r0)), wr), dtype=np.float32)
+        ag, gx, gy, tmp = (np.empty_like(buf) for _ in range(4))
+        raw = np.empty_like(buf) if sheet else None
+        hpx, hpy = np.float32(0.5 * px), np.float32(0.5 * py)
+        # band pixels by tile: band is sorted by flat index, so each tile's are one run
+        tile_starts = np.arange(r0, r1, step)
+        cuts = np.searchsorted(band, np.append(tile_starts, r1) * w)
+        bi, bj = np.divmod(band, w)
+        band_g, band_gx, band_gy = (np.zeros(band.size, dtype=np.float32) for _ in range(3))
+        found: list[tuple[np.ndarray, ...]] = []  # per tile: window flat index, g, gx, gy
+        for t, r in enumerate(tile_starts):
+            n = min(r + step, r1) - r
+            g, a_t, gx_t, gy_t, h_t = buf[:n], ag[:n], gx[:n], gy[:n], tmp[:n]
+            u = sep.u[r : r + n]
+            np.matmul(u, v, out=g)
+            np.matmul(u, dv, out=gx_t)
+            np.matmul(sep.du[r : r + n], v, out=gy_t)
+            if sheet:  # |g|: its derivatives take g's sign
+                np.copyto(raw[:n], g)
+                np.abs(g, out=g)
+                sign = np.sign(raw[:n])
+                gx_t *= sign
+                gy_t *= sign
+            g -= level if np.ndim(level) == 0 else level[r : r + n, c0:c1]
+            dst = out[r : r + n, c0:c1]
+            np.less(g, 0, out=dst.view(np.bool_))
+            dst *= np.uint8(255)
+            # the tangent line crosses the pixel where |g| < half g's change across it
+            np.abs(gx_t, out=a_t)
+            a_t *= hpx
+            np.abs(gy_t, out=h_t)
+            h_t *= hpy
+            h_t += a_t
+            np.abs(g, out=a_t)
+            hit = np.flatnonzero(np.less(a_t, h_t))
+            ci, cj = np.divmod(hit, wr)
+            found.append(
+                ((ci + r) * w + (cj + c0), g.ravel()[hit], gx_t.ravel()[hit], gy_t.ravel()[hit])
+            )
+            ba, bb = cuts[t], cuts[t + 1]
+            if ba < bb:
+                loc = (bi[ba:bb] - r) * wr + (bj[ba:bb] - c0)  # their flat indices in the tile
+                band_g[ba:bb] = g.ravel()[loc]
+                band_gx[ba:bb] = gx_t.ravel()[loc]
+                band_gy[ba:bb] = gy_t.ravel()[loc]
+        band_area = np.full(band.size, np.nan, dtype=np.float32)
+        if not found:
+            return band_g, band_area, (band_gx, band_gy)
+        cand, gc, gxc, gyc = (np.concatenate(f) for f in zip(*found, strict=True))
+        area = _pixel_area(gc, gxc, gyc, px, py)
+        out.ravel()[cand] = _to_u8(area)
+        if cand.size and band.size:  # the lattice's own coverage where the band has an edge
+            pos = np.minimum(np.searchsorted(cand, band), cand.size - 1)
+            in_cand = cand[pos] == band
+            band_area[in_cand] = area[pos[in_cand]]
+        return band_g, band_area, (band_gx, band_gy)
 
     def _coverage_supersample(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
         """Reference coverage: k×k samples per pixel, averaged (rows in strips to bound memory)."""
