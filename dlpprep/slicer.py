@@ -434,10 +434,12 @@ class Slicer:
             h_t += a_t
             np.abs(g, out=a_t)
             hit = np.flatnonzero(np.less(a_t, h_t))
-            ci, cj = np.divmod(hit, wr)
-            found.append(
-                ((ci + r) * w + (cj + c0), g.ravel()[hit], gx_t.ravel()[hit], gy_t.ravel()[hit])
-            )
+            if wr == w:  # the tile is whole rows of the window
+                at = hit + r * w
+            else:
+                ci, cj = np.divmod(hit, wr)
+                at = (ci + r) * w + (cj + c0)
+            found.append((at, g.ravel()[hit], gx_t.ravel()[hit], gy_t.ravel()[hit]))
             ba, bb = cuts[t], cuts[t + 1]
             if ba < bb:
                 loc = (bi[ba:bb] - r) * wr + (bj[ba:bb] - c0)  # their flat indices in the tile
@@ -605,29 +607,26 @@ def _zero_outside(out: np.ndarray, rect: tuple[int, int, int, int]) -> None:
 
 
 def _rect_band(rect: tuple[int, int, int, int], h: int, w: int) -> np.ndarray:
-    """Sorted flat indices of :func:`_sign_band` of a rectangle's inside mask on an h × w grid,
-    computed on strips along its border alone (elsewhere all 8 neighbours agree)."""
+    """Sorted flat indices of :func:`sign_band` of a rectangle's inside mask on an h × w grid,
+    in closed form: the rectangle grown by one pixel (within the grid) less its interior,
+    the pixels whose 8 neighbours in the grid are all inside (a side on the grid's edge has
+    no outside neighbour there)."""
     r0, r1, c0, c1 = rect
-    strips = [
-        (r0 - 1, r0 + 1, c0 - 1, c1 + 1),
-        (r1 - 1, r1 + 1, c0 - 1, c1 + 1),
-        (r0 - 1, r1 + 1, c0 - 1, c0 + 1),
-        (r0 - 1, r1 + 1, c1 - 1, c1 + 1),
-    ]
-    found = []
-    for ra, rb, ca, cb in strips:
-        ra, rb, ca, cb = max(0, ra), min(h, rb), max(0, ca), min(w, cb)
-        if ra >= rb or ca >= cb:
-            continue
-        ea, eb, fa, fb = max(0, ra - 1), min(h, rb + 1), max(0, ca - 1), min(w, cb + 1)
-        rows, cols = np.arange(ea, eb), np.arange(fa, fb)
-        ins = ((rows >= r0) & (rows < r1))[:, None] & ((cols >= c0) & (cols < c1))[None, :]
-        i, j = np.nonzero(sign_band(ins)[ra - ea : rb - ea, ca - fa : cb - fa])
-        found.append((i + ra) * w + (j + ca))
-    if not found:
+    dr0, dr1, dc0, dc1 = max(0, r0 - 1), min(h, r1 + 1), max(0, c0 - 1), min(w, c1 + 1)
+    ir0, ir1 = r0 + (r0 > 0), r1 - (r1 < h)
+    ic0, ic1 = c0 + (c0 > 0), c1 - (c1 < w)
+    if r0 >= r1 or c0 >= c1 or dr0 >= dr1 or dc0 >= dc1:
         return np.zeros(0, dtype=np.int64)
-    idx = np.sort(np.concatenate(found))
-    return idx[np.concatenate(([True], idx[1:] != idx[:-1]))]
+    full = np.arange(dc0, dc1, dtype=np.int64)
+    if ir0 >= ir1 or ic0 >= ic1:  # no interior: the whole grown rectangle
+        return (np.arange(dr0, dr1, dtype=np.int64)[:, None] * w + full[None, :]).ravel()
+    sides = np.concatenate((np.arange(dc0, ic0), np.arange(ic1, dc1))).astype(np.int64)
+    parts = [
+        np.arange(dr0, ir0, dtype=np.int64)[:, None] * w + full[None, :],
+        np.arange(ir0, ir1, dtype=np.int64)[:, None] * w + sides[None, :],
+        np.arange(ir1, dr1, dtype=np.int64)[:, None] * w + full[None, :],
+    ]
+    return np.concatenate([q.ravel() for q in parts])
 
 
 def sign_band(inside: np.ndarray) -> np.ndarray:
