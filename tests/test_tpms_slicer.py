@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from dlpprep import slicer as slicer_mod
 from dlpprep.design import design_scaffold
 from dlpprep.design.lattices.gyroid import GYROID
 from dlpprep.design.objects import Box, Cylinder, Ellipsoid, Sphere
@@ -120,3 +121,26 @@ def test_edge_coverage_straight_edge_is_exact():
     # diagonal edge through a pixel centre covers half of it
     cov = edge_coverage(np.array([[0.0]]), np.array([[1.0]]), np.array([[1.0]]), 1.0, 1.0)
     assert cov[0, 0] == pytest.approx(0.5)
+
+
+def test_rect_band_is_the_sign_band_of_the_rectangle():
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        h, w = (int(v) for v in rng.integers(1, 9, 2))
+        r0, c0 = int(rng.integers(0, h)), int(rng.integers(0, w))
+        r1, c1 = int(rng.integers(r0 + 1, h + 1)), int(rng.integers(c0 + 1, w + 1))
+        inside = np.zeros((h, w), dtype=bool)
+        inside[r0:r1, c0:c1] = True
+        got = slicer_mod._rect_band((r0, r1, c0, c1), h, w)
+        assert np.array_equal(got, np.flatnonzero(slicer_mod.sign_band(inside)))
+
+
+@pytest.mark.parametrize("spec", ["vertical", "45"])
+def test_gradient_tiles_do_not_change_the_layer(monkeypatch, spec):
+    """Anti-aliased layers are the same whatever the row tile (one row per tile, or all)."""
+    s = Slicer(_setup(spec, "gradient", size=(6, 6, 3)))
+    ref = [s.window_mask(k) for k in (7, 23)]
+    for tile in (1, 1 << 30):
+        monkeypatch.setattr(slicer_mod, "AA_TILE_BYTES", tile)
+        for k, want in zip((7, 23), ref, strict=True):
+            assert np.array_equal(s.window_mask(k), want)
