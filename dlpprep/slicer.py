@@ -22,7 +22,7 @@ from dlpprep.design.tpms import separable_layer
 from dlpprep.placement import Placement
 from dlpprep.profiles import PrinterProfile
 
-TILE_BYTES = 1 << 18  # float32 field tile of the binary path: fits in L2 with its output
+TILE_BYTES = 1 << 19  # float32 field tile of the binary path: in L2 with its output (measured)
 AA_TILE_BYTES = 1 << 18  # float32 field tile of the anti-aliased path (it keeps a few)
 
 
@@ -533,7 +533,7 @@ class Slicer:
         return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
     def _lattice_solid_into(self, z: float, xs: np.ndarray, ys: np.ndarray, out: np.ndarray):
-        """``out`` (uint8 view) = 255 where the lattice is solid, by row tiles of ~256 KB."""
+        """``out`` (uint8 view) = 255 where the lattice is solid, by row tiles of ~512 KB."""
         s, d = self.setup, self.setup.design
         if s.frame == "machine":
             a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
