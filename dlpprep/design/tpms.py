@@ -101,6 +101,9 @@ def separable_layer(
     """
     xs = np.asarray(xs, dtype=np.float64)
     ys = np.asarray(ys, dtype=np.float64)
+    if not derivatives:  # the values alone: no derivative vectors formed
+        rows, cols = _value_pieces(poly, n, a, b, c, xs, ys)
+        return SeparableLayer(np.stack(rows, axis=1).astype(dtype), np.stack(cols).astype(dtype))
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
     drows: list[np.ndarray] = []
@@ -138,16 +141,39 @@ def separable_layer(
             cols.append(col)
             drows.append(dr)
             dcols.append(dc)
-    u_mat = np.stack(rows, axis=1).astype(dtype)
-    v_mat = np.stack(cols, axis=0).astype(dtype)
-    if not derivatives:
-        return SeparableLayer(u_mat, v_mat)
     return SeparableLayer(
-        u_mat,
-        v_mat,
+        np.stack(rows, axis=1).astype(dtype),
+        np.stack(cols, axis=0).astype(dtype),
         np.stack(drows, axis=1).astype(dtype),
         np.stack(dcols, axis=0).astype(dtype),
     )
+
+
+def _value_pieces(poly, n, a, b, c, xs, ys) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The row and column vectors of :func:`separable_layer` without derivatives: the same
+    float64 operations on the values (so the same vectors), none on derivatives."""
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    ones_r, ones_c = np.ones_like(ys), np.ones_like(xs)
+    for coef, factors in poly.terms:
+        pieces = [(coef * ones_r, ones_c)]
+        for fn, m, axis in factors:
+            ka, kb = m * n * a[axis], m * n * b[axis]
+            u = ka * xs
+            v = kb * ys + m * n * c[axis]
+            trig = np.sin if fn == "sin" else np.cos
+            if kb == 0.0:
+                split = [(ones_r, trig(u + m * n * c[axis]))]
+            elif ka == 0.0:
+                split = [(trig(v), ones_c)]
+            else:
+                su, cu, sv, cv = np.sin(u), np.cos(u), np.sin(v), np.cos(v)
+                split = [(sv, cu), (cv, su)] if fn == "sin" else [(cv, cu), (-sv, su)]
+            pieces = [(r0 * r1, c0 * c1) for r0, c0 in pieces for r1, c1 in split]
+        for r, col in pieces:
+            rows.append(r)
+            cols.append(col)
+    return rows, cols
 
 
 def term(coef: float, *factors: Factor) -> Term:
