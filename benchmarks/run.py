@@ -235,6 +235,35 @@ def slope(tmp: Path, job: dict, name: str, heights_mm: tuple[float, float], *arg
     }
 
 
+def render_cpu_ms(job: dict, tmp: Path, n: int) -> float:
+    """Median CPU ms of one layer as a render worker makes it (mask into the frame's PNG rows,
+    then deflate), in this process: CPU time depends far less on other load than wall time."""
+    import statistics
+
+    from dlpprep.export.png import encode_gray_rows
+
+    spec, _ = parse_job(job, tmp)
+    s = Slicer(resolve(spec, tmp).setup)
+    w, h = s.setup.printer.resolution
+    rows = np.zeros((h, w + 1), dtype=np.uint8)
+    r0, r1, c0, c1 = s.window
+    win = rows[r0:r1, 1 + c0 : 1 + c1]
+    binary = s.setup.antialias == "none"
+    times = []
+    for i in range(n + 1):
+        k = (i * 7) % s.setup.layer_count
+        t = time.process_time()
+        win[...] = 0
+        if binary:
+            s.binary_into(k, win)
+        else:
+            win[...] = s.window_mask(k)
+        encode_gray_rows(rows)
+        if i:  # the first layer warms up
+            times.append(time.process_time() - t)
+    return statistics.median(times) * 1000
+
+
 def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, str, str]]:
     """12K frames against their encode floor; gradient AA against binary on the same job."""
     rows = []
@@ -276,6 +305,29 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
             f"build 1920×1080 anti-aliased (gradient), slope {hd[0]:g}→{hd[1]:g} mm",
             f"{aa['layers_per_s']:.0f} layers/s",
             f"target ≥ 100; floor: binary, same job {binary['layers_per_s']:.0f} layers/s",
+        )
+    )
+    n = 8 if quick else 30
+    cpu = {
+        "12k_binary": render_cpu_ms(K12_JOB, tmp, n),
+        "full_hd_gradient": render_cpu_ms(
+            dict(FULL_FRAME_JOB, slicing={"antialias": "gradient"}), tmp, n
+        ),
+        "full_hd_binary": render_cpu_ms(FULL_FRAME_JOB, tmp, n),
+    }
+    out["render_cpu_ms_per_layer"] = cpu
+    rows.append(
+        (
+            "  render + deflate CPU per layer, one process: 12K binary",
+            f"{cpu['12k_binary']:.1f} ms",
+            f"≤ {2000 / cpu['12k_binary']:.0f} layers/s on 2 idle cores (before zip and checks)",
+        )
+    )
+    rows.append(
+        (
+            "  same, full-HD gradient AA | binary",
+            f"{cpu['full_hd_gradient']:.1f} | {cpu['full_hd_binary']:.1f} ms",
+            f"AA ≤ {2000 / cpu['full_hd_gradient']:.0f} layers/s on 2 idle cores",
         )
     )
     return rows
