@@ -375,26 +375,11 @@ class Slicer:
         products, 0/255 from g's sign, and the pixels the tangent line crosses (``|g|`` under
         half g's change across the pixel) gathered for the area formula, which runs once
         per layer on all of them. Only the 8-bit output is window-sized."""
-        s, d = self.setup, self.setup.design
-        assert d is not None
-        xs, ys, px, py = self.xs, self.ys, self.px, self.py
+        xs, px, py = self.xs, self.px, self.py
         w = len(xs)
         r0, r1, c0, c1 = region
-        if s.frame == "machine":
-            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-            c = np.array([0.0, 0.0, z])
-        else:
-            a, b, c = s.placement.layer_affine(z)
-        c = c + np.asarray(s.origin_mm, dtype=float)
-        sep = separable_layer(
-            d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=True
-        )
-        if s.grade is None:
-            level = np.float32(d.level_constant)
-        else:
-            lv = self._graded_level(z, xs, ys)
-            level = np.broadcast_to(lv, (len(ys), w)) if lv.size > 1 else lv.reshape(())
-        sheet = d.field_form == "sheet"  # |g| − t: a wall around the zero surface
+        sep, level = self._lattice_factors(z)
+        sheet = self.setup.design.field_form == "sheet"  # |g| − t: a wall around the zero surface
         v, dv = np.ascontiguousarray(sep.v[:, c0:c1]), np.ascontiguousarray(sep.dv[:, c0:c1])
         wr = c1 - c0
         step = max(1, AA_TILE_BYTES // (4 * max(1, wr)))
@@ -445,17 +430,28 @@ class Slicer:
                 band_g[ba:bb] = g.ravel()[loc]
                 band_gx[ba:bb] = gx_t.ravel()[loc]
                 band_gy[ba:bb] = gy_t.ravel()[loc]
-        band_area = np.full(band.size, np.nan, dtype=np.float32)
-        if not found:
-            return band_g, band_area, (band_gx, band_gy)
-        cand, gc, gxc, gyc = (np.concatenate(f) for f in zip(*found, strict=True))
-        area = _pixel_area(gc, gxc, gyc, px, py)
-        out.ravel()[cand] = _to_u8(area)
-        if cand.size and band.size:  # the lattice's own coverage where the band has an edge
-            pos = np.minimum(np.searchsorted(cand, band), cand.size - 1)
-            in_cand = cand[pos] == band
-            band_area[in_cand] = area[pos[in_cand]]
+        band_area = _crossed_area(out, found, band, px, py)
         return band_g, band_area, (band_gx, band_gy)
+
+    def _lattice_factors(self, z: float):
+        """(separable lattice field with its derivatives on the window, level: a number or an
+        (H, W) array for a grade) at height z."""
+        s, d = self.setup, self.setup.design
+        assert d is not None
+        if s.frame == "machine":
+            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+            c = np.array([0.0, 0.0, z])
+        else:
+            a, b, c = s.placement.layer_affine(z)
+        c = c + np.asarray(s.origin_mm, dtype=float)
+        xs, ys = self.xs, self.ys
+        sep = separable_layer(
+            d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=True
+        )
+        if s.grade is None:
+            return sep, np.float32(d.level_constant)
+        lv = self._graded_level(z, xs, ys)
+        return sep, (np.broadcast_to(lv, (len(ys), len(xs))) if lv.size > 1 else lv.reshape(()))
 
     def _coverage_supersample(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
         """Reference coverage: k×k samples per pixel, averaged (rows in strips to bound memory)."""
@@ -565,6 +561,23 @@ class Slicer:
 def _to_u8(cov: np.ndarray) -> np.ndarray:
     """Coverage (float32) to the 8-bit grey level, as :meth:`Slicer.window_mask` rounds it."""
     return np.rint(np.asarray(cov, dtype=np.float32) * 255.0).astype(np.uint8)
+
+
+def _crossed_area(out: np.ndarray, found: list, band: np.ndarray, px: float, py: float):
+    """The lattice's pixel areas where its tangent line crosses (``found``: per tile, window
+    flat indices, g, ∂g/∂x, ∂g/∂y) written into ``out`` as 8 bits; returned at the flat
+    indices ``band``, NaN where no edge crosses."""
+    band_area = np.full(band.size, np.nan, dtype=np.float32)
+    if not found:
+        return band_area
+    cand, gc, gxc, gyc = (np.concatenate(f) for f in zip(*found, strict=True))
+    area = _pixel_area(gc, gxc, gyc, px, py)
+    out.ravel()[cand] = _to_u8(area)
+    if cand.size and band.size:  # the lattice's own coverage where the band has an edge
+        pos = np.minimum(np.searchsorted(cand, band), cand.size - 1)
+        in_cand = cand[pos] == band
+        band_area[in_cand] = area[pos[in_cand]]
+    return band_area
 
 
 def _object_edge(shape, pl, z, x, y, px, py):
