@@ -243,7 +243,7 @@ def render_cpu_ms(job: dict, tmp: Path, n: int) -> float:
     from dlpprep.export.png import encode_gray_rows
 
     spec, _ = parse_job(job, tmp)
-    s = Slicer(resolve(spec, tmp).setup)
+    s = Slicer(resolve(spec, tmp).setup.part)
     w, h = s.setup.printer.resolution
     rows = np.zeros((h, w + 1), dtype=np.uint8)
     r0, r1, c0, c1 = s.window
@@ -253,7 +253,6 @@ def render_cpu_ms(job: dict, tmp: Path, n: int) -> float:
     for i in range(n + 1):
         k = (i * 7) % s.setup.layer_count
         t = time.process_time()
-        win[...] = 0
         if binary:
             s.binary_into(k, win)
         else:

@@ -237,17 +237,12 @@ def _init_pool_worker(setup: PlateSetup, step: int, check: bool, parts: Any) -> 
 def _render(k: int) -> RenderedLayer:
     assert _WORKER is not None
     rows, win, image, off = _frame_views()
-    win[...] = 0
     if _WORKER.setup.antialias == "none":
-        _WORKER.binary_into(k, win)
+        solid = float(_WORKER.binary_into(k, win))  # every window pixel written, counted
     else:
         win[...] = _WORKER.window_mask(k)
+        solid = float(image.sum(dtype=np.uint64)) / 255.0
     png = encode_gray_rows(rows)
-    solid = (
-        float(np.count_nonzero(image))
-        if _WORKER.setup.antialias == "none"
-        else (float(image.sum(dtype=np.uint64)) / 255.0)
-    )
     top = rows[::_THUMB_STEP, 1::_THUMB_STEP] > 127
     stats = _check_layer(k, image, off) if _CHECK else None
     if stats is not None and _PARTS is not None:

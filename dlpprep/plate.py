@@ -514,9 +514,11 @@ class PlateSlicer:
         # the outward normal is +∇sdf: downward-facing where it has a negative z component
         return band & (nz < -math.sin(math.radians(self.setup.skin_angle_deg)))
 
-    def binary_into(self, k: int, out: np.ndarray) -> None:
-        """Layer k on the plate window written into ``out`` (uint8, window shape)."""
+    def binary_into(self, k: int, out: np.ndarray) -> int:
+        """Layer k on the plate window written into ``out`` (uint8, window shape); returns
+        its solid pixels."""
         out[...] = self.window_mask(k)
+        return int(np.count_nonzero(out))
 
     def part_mask(self, i: int, k: int) -> np.ndarray:
         return self.part_layers(i, k)["solid"]

@@ -480,7 +480,7 @@ class Slicer:
         mode = self.setup.antialias
         skin = self.skin_mask(k)
         if mode == "none":
-            out = np.zeros((len(self.ys), len(self.xs)), dtype=np.uint8)
+            out = np.empty((len(self.ys), len(self.xs)), dtype=np.uint8)
             self.binary_into(k, out)
             return out
         if mode == "gradient":
@@ -491,27 +491,34 @@ class Slicer:
             cov = self._coverage_supersample(z, skin)
         return np.rint(cov * 255.0).astype(np.uint8)
 
-    def binary_into(self, k: int, out: np.ndarray) -> None:
-        """Write binary layer k (0/255) into ``out``, a zeroed uint8 array shaped as the window.
+    def binary_into(self, k: int, out: np.ndarray) -> int:
+        """Write binary layer k (0/255) into every pixel of ``out``, a uint8 array shaped as
+        the window (its old content is overwritten); return the number of solid pixels.
 
         A box (or a grid-aligned cylinder axis) is a rectangle of rows × columns on the
         layer: the lattice is then tested on that rectangle alone, in cache-sized row tiles,
-        straight into ``out`` (no full-window float field, no inside mask, no copy)."""
+        straight into ``out`` (no full-window float field, no inside mask, no copy), the
+        solid counted per tile while it is in cache, and only the rest of the window zeroed."""
         z = self.setup.layer_z(k)
         skin = self.skin_mask(k)
         rect = self._inside_rect(z) if skin is None and self.setup.grade is None else None
         if rect is None:
             solid = self.solid_binary(z, self.xs, self.ys, skin)
             np.multiply(solid.view(np.uint8), np.uint8(255), out=out)
-            return
+            return int(np.count_nonzero(solid))
         if rect is False:
-            return
+            out[...] = 0
+            return 0
         r0, r1, c0, c1 = rect
+        out[:r0] = 0
+        out[r1:] = 0
+        out[r0:r1, :c0] = 0
+        out[r0:r1, c1:] = 0
         view = out[r0:r1, c0:c1]
         if self.setup.design is None:
             view[...] = 255
-            return
-        self._lattice_solid_into(z, self.xs[c0:c1], self.ys[r0:r1], view)
+            return view.size
+        return self._lattice_solid_into(z, self.xs[c0:c1], self.ys[r0:r1], view)
 
     def _inside_rect(self, z: float):
         """(r0, r1, c0, c1) when the object's section is a rectangle of the window, False when
@@ -527,8 +534,9 @@ class Slicer:
             return None
         return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
-    def _lattice_solid_into(self, z: float, xs: np.ndarray, ys: np.ndarray, out: np.ndarray):
-        """``out`` (uint8 view) = 255 where the lattice is solid, by row tiles of ~512 KB."""
+    def _lattice_solid_into(self, z: float, xs: np.ndarray, ys: np.ndarray, out: np.ndarray) -> int:
+        """``out`` (uint8 view) = 255 where the lattice is solid, by row tiles of ~512 KB;
+        returns the number of solid pixels."""
         s, d = self.setup, self.setup.design
         if s.frame == "machine":
             a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
@@ -541,6 +549,7 @@ class Slicer:
         sheet = d.field_form == "sheet"
         step = max(1, TILE_BYTES // (4 * max(1, len(xs))))
         buf = np.empty((min(step, len(ys)), len(xs)), dtype=np.float32)
+        solid = 0
         for r in range(0, len(ys), step):
             u = sep.u[r : r + step]
             g = buf[: len(u)]
@@ -551,7 +560,9 @@ class Slicer:
             # is that of the exact one), so one comparison replaces subtract-and-compare
             dst = out[r : r + len(u)]
             np.less(g, level, out=dst.view(np.bool_))
+            solid += int(np.count_nonzero(dst))
             dst *= np.uint8(255)
+        return solid
 
     def layer(self, k: int) -> np.ndarray:
         """Full-frame uint8 image of layer k as the projector shows it (mirror applied)."""

@@ -144,3 +144,32 @@ def test_gradient_tiles_do_not_change_the_layer(monkeypatch, spec):
         monkeypatch.setattr(slicer_mod, "AA_TILE_BYTES", tile)
         for k, want in zip((7, 23), ref, strict=True):
             assert np.array_equal(s.window_mask(k), want)
+
+
+@pytest.mark.parametrize(
+    "spec,shape",
+    [
+        ("vertical", None),  # a box: its rectangle alone, the rest of the window zeroed
+        ("45", None),  # not separable: the whole window
+        ("90", Cylinder(4, 5)),  # a lying cylinder: a rectangle that changes per layer
+    ],
+)
+def test_binary_into_overwrites_a_used_buffer_and_counts_its_solid(spec, shape):
+    """The build reuses one frame buffer for every layer: binary_into writes every pixel
+    (whatever the buffer held) and returns the solid count of what it wrote."""
+    s = _setup(spec, size=(4, 4, 3))
+    if shape is not None:
+        pl_r = orientation_matrix(spec)
+        lo, hi = ImplicitShape(shape).bounds(pl_r)
+        pl = place(lo, hi, pl_r, s.printer.build.area_mm, s.printer.build.max_height_mm)
+        s = SliceSetup(s.printer, ImplicitShape(shape), pl, 0.05, s.design)
+    sl = Slicer(s)
+    r0, r1, c0, c1 = sl.window
+    dirty = np.full((r1 - r0, c1 - c0), 200, dtype=np.uint8)
+    for k in (0, s.layer_count // 2, s.layer_count - 1):
+        ref = np.zeros_like(dirty)
+        want = sl.binary_into(k, ref)
+        got = sl.binary_into(k, dirty)
+        assert np.array_equal(dirty, ref)
+        assert got == want == np.count_nonzero(ref)
+        assert set(np.unique(dirty)) <= {0, 255}
