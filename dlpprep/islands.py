@@ -134,6 +134,27 @@ def floating(
     return [(int(size[i]), (float(sx[i] / size[i]), float(sy[i] / size[i]))) for i in floating_ids]
 
 
+_DIRECTIONS = ((0, 1), (1, -1), (1, 0), (1, 1), (0, -1), (-1, 1), (-1, 0), (-1, -1))
+_LATER = tuple(dr > 0 or (dr == 0 and dc > 0) for dr, dc in _DIRECTIONS)  # raster-later
+
+
+def _neighbour_steps(r: np.ndarray, c: np.ndarray, h: int, w: int) -> list:
+    """Per 8-neighbour direction: (flat index offset, positions whose neighbour that way is
+    inside the h × w array) for pixels at rows ``r``, columns ``c``."""
+    inside_r = {-1: r > 0, 1: r < h - 1}
+    inside_c = {-1: c > 0, 1: c < w - 1}
+    out = []
+    for dr, dc in _DIRECTIONS:
+        if dr == 0:
+            ok = inside_c[dc]
+        elif dc == 0:
+            ok = inside_r[dr]
+        else:
+            ok = inside_r[dr] & inside_c[dc]
+        out.append((dr * w + dc, np.flatnonzero(ok)))
+    return out
+
+
 class LayerComponents:
     """The 8-connected components of one layer that rest on nothing below, found once and
     shared by the support planning, pruning and island classification of that layer.
@@ -168,44 +189,63 @@ class LayerComponents:
             self._label_new(c, below[self.box])
 
     def _label_new(self, c: np.ndarray, b: np.ndarray) -> None:
-        """Components of the new pixels; held where one has an 8-neighbour on ``c & b``.
+        """The free components of the new pixels (those with no 8-neighbour on ``c & b``).
 
-        Neighbours are looked up by flat index (one gather per direction, rows' ends masked),
-        new-new pairs joined by binary search in the sorted new indices."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
+        A component touches old solid exactly when one of its pixels does, so the new pixels
+        with an old neighbour (most of them: growth at the rim of what is below) are found
+        first, by one gather per direction; the free components are then the components of
+        the rest (``lone``) that have no new neighbour outside it. Only those few pixels are
+        joined (8-neighbour pairs by binary search, scipy's connected_components); held
+        components are not kept (nothing can free them)."""
         idx, (h, w) = self._idx, c.shape
         r, cc = np.divmod(idx, w)
         cf, bf = c.ravel(), b.ravel()
-        src, dst, on_old = [], [], []
-        inside_r = {-1: r > 0, 1: r < h - 1}  # a neighbour row / column exists that way
-        inside_c = {-1: cc > 0, 1: cc < w - 1}
-        for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1), (0, -1), (-1, 1), (-1, 0), (-1, -1)):
-            if dr == 0:
-                ok = np.flatnonzero(inside_c[dc])
-            elif dc == 0:
-                ok = np.flatnonzero(inside_r[dr])
-            else:
-                ok = np.flatnonzero(inside_r[dr] & inside_c[dc])
-            q = idx[ok] + (dr * w + dc)
-            cv, bv = cf[q], bf[q]
-            on_old.append(ok[cv & bv])
-            if dr > 0 or (dr == 0 and dc > 0):  # each new-new pair once
-                nw = cv & ~bv
-                src.append(ok[nw])
-                dst.append(np.searchsorted(idx, q[nw]))
-        n = len(idx)
-        s, d = np.concatenate(src), np.concatenate(dst)
-        graph = coo_matrix((np.ones(len(s), dtype=np.int8), (s, d)), shape=(n, n))
+        steps = _neighbour_steps(r, cc, h, w)
+        touches_old = np.zeros(idx.size, dtype=bool)
+        for off, ok in steps:
+            q = idx[ok] + off
+            touches_old[ok[cf[q] & bf[q]]] = True
+        lone = np.flatnonzero(~touches_old)  # positions in idx
+        self._idx = self._idx[:0]
+        self._lab = np.zeros(0, dtype=np.int64)
+        if lone.size == 0:
+            return
+        where = np.full(idx.size, -1, dtype=np.int64)  # position in lone, −1: touches old
+        where[lone] = np.arange(lone.size)
+        at = idx[lone]
+        src, dst, held_px = [], [], []
+        for (off, ok), later in zip(_neighbour_steps(r[lone], cc[lone], h, w), _LATER, strict=True):
+            q = at[ok] + off
+            nw = cf[q] & ~bf[q]
+            pos = where[np.searchsorted(idx, q[nw])]
+            k = ok[nw]
+            held_px.append(k[pos < 0])  # a new neighbour that touches old: held
+            if later:  # each lone-lone pair once
+                src.append(k[pos >= 0])
+                dst.append(pos[pos >= 0])
+        self._keep_free(at, np.concatenate(src), np.concatenate(dst), np.concatenate(held_px))
+
+    def _keep_free(self, at, src, dst, held_px) -> None:
+        """Label the lone pixels ``at`` (edges ``src``–``dst``), drop components with a pixel in
+        ``held_px``; number the rest by their first pixel, from 1 (raster order)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        n = at.size
+        graph = coo_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(n, n))
         count, lab = connected_components(graph, directed=False)
-        _, first = np.unique(lab, return_index=True)  # renumber by first pixel, from 1
-        rank = np.empty(count, dtype=np.int64)
-        rank[np.argsort(first, kind="stable")] = np.arange(1, count + 1)
-        self._lab, self.count = rank[lab], count
-        self.held = np.zeros(count + 1, dtype=bool)
+        held = np.zeros(count, dtype=bool)
+        held[lab[held_px]] = True
+        free = ~held[lab]
+        at, lab = at[free], lab[free]
+        if at.size == 0:
+            return
+        ids, first = np.unique(lab, return_index=True)
+        rank = np.zeros(count, dtype=np.int64)
+        rank[ids[np.argsort(first, kind="stable")]] = np.arange(1, ids.size + 1)
+        self._idx, self._lab, self.count = at, rank[lab], ids.size
+        self.held = np.zeros(ids.size + 1, dtype=bool)
         self.held[0] = True
-        self.held[self._lab[np.concatenate(on_old)]] = True
 
     @property
     def origin(self) -> tuple[int, int]:
