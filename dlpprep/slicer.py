@@ -384,9 +384,10 @@ class Slicer:
         wr = c1 - c0
         step = max(1, AA_TILE_BYTES // (4 * max(1, wr)))
         buf = np.empty((min(step, max(1, r1 - r0)), wr), dtype=np.float32)
-        ag, gx, gy, tmp = (np.empty_like(buf) for _ in range(4))
+        ag, gx, gy = (np.empty_like(buf) for _ in range(3))
         raw = np.empty_like(buf) if sheet else None
         hpx, hpy = np.float32(0.5 * px), np.float32(0.5 * py)
+        vmax = (np.abs(v).max(axis=1), np.abs(dv).max(axis=1)) if wr else None
         # band pixels by tile: band is sorted by flat index, so each tile's are one run
         tile_starts = np.arange(r0, r1, step)
         cuts = np.searchsorted(band, np.append(tile_starts, r1) * w)
@@ -395,7 +396,7 @@ class Slicer:
         found: list[tuple[np.ndarray, ...]] = []  # per tile: window flat index, g, gx, gy
         for t, r in enumerate(tile_starts):
             n = min(r + step, r1) - r
-            g, a_t, gx_t, gy_t, h_t = buf[:n], ag[:n], gx[:n], gy[:n], tmp[:n]
+            g, a_t, gx_t, gy_t = buf[:n], ag[:n], gx[:n], gy[:n]
             u = sep.u[r : r + n]
             np.matmul(u, v, out=g)
             np.matmul(u, dv, out=gx_t)
@@ -410,14 +411,18 @@ class Slicer:
             dst = out[r : r + n, c0:c1]
             np.less(g, 0, out=dst.view(np.bool_))
             dst *= np.uint8(255)
-            # the tangent line crosses the pixel where |g| < half g's change across it
-            np.abs(gx_t, out=a_t)
-            a_t *= hpx
-            np.abs(gy_t, out=h_t)
-            h_t *= hpy
-            h_t += a_t
+            # the tangent line crosses the pixel where |g| < half g's change across it,
+            # h = |∂g/∂y|·py/2 + |∂g/∂x|·px/2; it is bounded on the tile by the factors'
+            # maxima, so only pixels under that bound (~1 in 8) are tested, with the same
+            # float32 operations as a whole-tile test: the same pixels, in order
             np.abs(g, out=a_t)
-            hit = np.flatnonzero(np.less(a_t, h_t))
+            near = np.flatnonzero(
+                np.less(a_t, _crossing_bound(u, sep.du[r : r + n], vmax, hpx, hpy))
+            )
+            gxn, gyn = gx_t.ravel()[near], gy_t.ravel()[near]
+            hn = np.abs(gyn) * hpy
+            hn += np.abs(gxn) * hpx
+            hit = near[np.less(a_t.ravel()[near], hn)]
             if wr == w:  # the tile is whole rows of the window
                 at = hit + r * w
             else:
@@ -572,6 +577,17 @@ class Slicer:
 def _to_u8(cov: np.ndarray) -> np.ndarray:
     """Coverage (float32) to the 8-bit grey level, as :meth:`Slicer.window_mask` rounds it."""
     return np.rint(np.asarray(cov, dtype=np.float32) * 255.0).astype(np.uint8)
+
+
+def _crossing_bound(u: np.ndarray, du: np.ndarray, vmax, hpx, hpy) -> np.float32:
+    """An upper bound, over a tile of rows (factors ``u``, ``du``; column maxima ``vmax`` =
+    (max |v|, max |∂v|) per rank), of ``|∂g/∂y|·hpy + |∂g/∂x|·hpx`` for g = u·v: each
+    derivative is a rank-r sum bounded term by term, inflated by 1 % and a little more for
+    float32 rounding (so no pixel the exact test would take is left out)."""
+    v_max, dv_max = vmax
+    gx = float(np.abs(u).max(axis=0) @ dv_max)  # |∂g/∂x| = |Σ u_k ∂v_k|
+    gy = float(np.abs(du).max(axis=0) @ v_max)  # |∂g/∂y| = |Σ ∂u_k v_k|
+    return np.float32(1.01 * (gy * float(hpy) + gx * float(hpx)) + 1e-6)
 
 
 def _crossed_area(out: np.ndarray, found: list, band: np.ndarray, px: float, py: float):

@@ -146,6 +146,21 @@ def test_gradient_tiles_do_not_change_the_layer(monkeypatch, spec):
             assert np.array_equal(s.window_mask(k), want)
 
 
+@pytest.mark.parametrize("spec", ["vertical", "45", {"rx": 20, "ry": 10, "rz": 5}])
+@pytest.mark.parametrize("lattice", ["gyroid", "gyroid-sheet", "schwarz-p"])
+def test_gradient_crossing_bound_leaves_no_crossed_pixel_out(monkeypatch, spec, lattice):
+    """The tile bound only skips pixels: with it replaced by +inf (every pixel given the exact
+    crossing test) the anti-aliased layers are the same."""
+    s = _setup(spec, "gradient", size=(5, 5, 3))
+    d = design_scaffold(lattice, 900, None, 0.7)
+    sl = Slicer(SliceSetup(s.printer, s.shape, s.placement, 0.05, d, antialias="gradient"))
+    ks = (3, sl.setup.layer_count // 2, sl.setup.layer_count - 4)
+    ref = [sl.window_mask(k) for k in ks]
+    monkeypatch.setattr(slicer_mod, "_crossing_bound", lambda *a: np.float32(np.inf))
+    for k, want in zip(ks, ref, strict=True):
+        assert np.array_equal(sl.window_mask(k), want)
+
+
 @pytest.mark.parametrize(
     "spec,shape",
     [
