@@ -218,20 +218,28 @@ K12_JOB = {
 }
 
 
-def slope(tmp: Path, job: dict, name: str, heights_mm: tuple[float, float], *args) -> dict:
-    """layers/s between two heights of one job (start-up cancels), and the taller's peak RSS."""
+def slope(
+    tmp: Path, job: dict, name: str, heights_mm: tuple[float, float], *args, repeat: int = 3
+) -> dict:
+    """layers/s between two heights of one job (start-up cancels), each height built
+    ``repeat`` times and its fastest run kept (one run's start-up varies by ±0.3 s, which
+    alone moved a 200-layer slope by 20 %), and the taller's peak RSS."""
     runs = []
     for h in heights_mm:
         size = list(job["object"]["box"]["size_mm"][:2]) + [h]
         p = write_job(tmp, dict(job, object={"box": {"size_mm": size}}), f"{name}{h:g}")
-        runs.append(run_build(p, tmp / f"{name}{h:g}.zip", "--jobs", "2", *args))
-        (tmp / f"{name}{h:g}.zip").unlink()
+        tries = []
+        for _ in range(repeat):
+            tries.append(run_build(p, tmp / f"{name}{h:g}.zip", "--jobs", "2", *args))
+            (tmp / f"{name}{h:g}.zip").unlink()
+        runs.append(min(tries, key=lambda r: r["s"]))
     lo, hi = runs
     return {
         "layers": [lo["layers"], hi["layers"]],
         "s": [lo["s"], hi["s"]],
         "layers_per_s": (hi["layers"] - lo["layers"]) / (hi["s"] - lo["s"]),
         "maxrss_mb": hi["maxrss_mb"],
+        "runs_per_height": repeat,
     }
 
 
@@ -293,7 +301,7 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
             f"{kb / 1024:.0f} KB/layer; build reaches {k12['layers_per_s'] / floor:.0%}",
         )
     )
-    hd = (2.0, 6.0) if quick else (4.0, 14.0)
+    hd = (2.0, 6.0) if quick else (4.0, 24.0)  # 400 layers apart: start-up noise is small
     binary = slope(tmp, FULL_FRAME_JOB, "bin_", hd, "--no-check")
     aa = slope(
         tmp, dict(FULL_FRAME_JOB, slicing={"antialias": "gradient"}), "aa_", hd, "--no-check"
