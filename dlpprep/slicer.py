@@ -168,18 +168,25 @@ class Slicer:
 
     # -------------------------------------------------------------------- fields on the window
 
+    def lattice_affine(self, z: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(a, b, c): the lattice's coordinates at build point (x, y, z) are a·x + b·y + c —
+        the part's frame (the lattice turns with the part) or the printer's, shifted by the
+        scaffold's origin_mm."""
+        s = self.setup
+        if s.frame == "machine":
+            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+            c = np.array([0.0, 0.0, z])
+        else:
+            a, b, c = s.placement.layer_affine(z)
+        return a, b, c + np.asarray(s.origin_mm, dtype=float)
+
     def lattice_value(self, z: float, xs: np.ndarray, ys: np.ndarray, derivatives: bool = False):
         """``g − C`` (network) or ``|g| − t`` (sheet) of the design on the grid, negative in the
         solid (and its x/y derivatives, per mm); C varies in space for a graded design."""
         s = self.setup
         d = s.design
         assert d is not None
-        if s.frame == "machine":
-            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-            c = np.array([0.0, 0.0, z])
-        else:
-            a, b, c = s.placement.layer_affine(z)
-        c = c + np.asarray(s.origin_mm, dtype=float)
+        a, b, c = self.lattice_affine(z)
         sep = separable_layer(
             d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=derivatives
         )
@@ -443,12 +450,7 @@ class Slicer:
         (H, W) array for a grade) at height z."""
         s, d = self.setup, self.setup.design
         assert d is not None
-        if s.frame == "machine":
-            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-            c = np.array([0.0, 0.0, z])
-        else:
-            a, b, c = s.placement.layer_affine(z)
-        c = c + np.asarray(s.origin_mm, dtype=float)
+        a, b, c = self.lattice_affine(z)
         xs, ys = self.xs, self.ys
         sep = separable_layer(
             d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=True
@@ -542,13 +544,8 @@ class Slicer:
     def _lattice_solid_into(self, z: float, xs: np.ndarray, ys: np.ndarray, out: np.ndarray) -> int:
         """``out`` (uint8 view) = 255 where the lattice is solid, by row tiles of ~512 KB;
         returns the number of solid pixels."""
-        s, d = self.setup, self.setup.design
-        if s.frame == "machine":
-            a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-            c = np.array([0.0, 0.0, z])
-        else:
-            a, b, c = s.placement.layer_affine(z)
-        c = c + np.asarray(s.origin_mm, dtype=float)
+        d = self.setup.design
+        a, b, c = self.lattice_affine(z)
         sep = separable_layer(d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys)
         level = np.float32(d.level_constant)
         sheet = d.field_form == "sheet"
