@@ -51,8 +51,12 @@ def main() -> None:
         for job in jobs:
             target = Path(td) / f"{job.stem}.zip"
             cmd = [sys.executable, "-m", "dlpprep", "build", str(job), "-o", str(target)]
-            r = subprocess.run(
-                [*cmd, "-q", "--no-check", "-j", "2"], capture_output=True, text=True, env=env
+            r = subprocess.run(  # in the temporary folder: the cwd would shadow PYTHONPATH
+                [*cmd, "-q", "--no-check", "-j", "2"],
+                capture_output=True,
+                text=True,
+                env=env,
+                cwd=td,
             )
             if r.returncode != 0:
                 out[job.stem] = "FAILED " + (r.stderr.strip().splitlines() or ["?"])[-1]
