@@ -312,29 +312,24 @@ class LayerComponents:
         _, first, sizes = np.unique(lab, return_index=True, return_counts=True)
         w = self._w
         r0, c0 = self.origin
-        new_env = None
-        if envelope is not None:
-            below = prev if envelope_prev is None else (prev | envelope_prev)
-            elab, eids = unsupported(envelope, below)
-            lut = np.zeros(elab.max() + 1, dtype=bool)
-            lut[eids] = True
-            new_env = lut[elab][self.box].ravel()
-        near = None
+        new_env = _new_envelope(envelope, prev, envelope_prev)
+        if new_env is not None:
+            new_env = new_env[self.box].ravel()
+        near: list[np.ndarray] = []  # the wall band, on the box, once a layer asks for it
+
+        def near_at(pix: np.ndarray) -> bool:
+            if not near:
+                near.append(_resolved(near_wall)[self.box].ravel())
+            return bool(near[0][pix].any())
+
         out = []
         for f, size in zip(first, sizes, strict=True):
             pix = idx[f : f + size]
-            if size < SPECK_PX:
-                kind = "speck"
-            elif new_env is None:
-                kind = "island"
-            elif new_env[pix].any():
-                kind = "overhang"
-            elif near_wall is not None:
-                if near is None:
-                    near = _resolved(near_wall)[self.box].ravel()
-                kind = "boundary-stub" if near[pix].any() else "interior"
-            else:
-                kind = "interior"
+            kind = _kind(
+                int(size),
+                None if new_env is None else (lambda pix=pix: new_env[pix].any()),
+                None if near_wall is None else (lambda pix=pix: near_at(pix)),
+            )
             r, c = divmod(int(pix[0]), w)
             out.append(Island(k, int(size), kind, int(r + r0), int(c + c0), part))
         return out
@@ -360,13 +355,7 @@ def classify_layer(
     if len(ids) == 0:
         return []
     sizes = np.bincount(labels.ravel(), minlength=labels.max() + 1)
-    new_env = None
-    if envelope is not None:
-        below = prev if envelope_prev is None else (prev | envelope_prev)
-        elab, eids = unsupported(envelope, below)
-        new_env = np.zeros(elab.max() + 1, dtype=bool)
-        new_env[eids] = True
-        new_env = new_env[elab]
+    new_env = _new_envelope(envelope, prev, envelope_prev)
     objs = _ndimage().find_objects(labels)
     out = []
     for i in ids:
@@ -374,18 +363,39 @@ def classify_layer(
         m = labels[sl] == i
         r, c = np.argwhere(m)[0]
         size = int(sizes[i])
-        if size < SPECK_PX:
-            kind = "speck"
-        elif new_env is None:
-            kind = "island"
-        elif new_env[sl][m].any():
-            kind = "overhang"
-        elif near_wall is not None and _resolved(near_wall)[sl][m].any():
-            kind = "boundary-stub"
-        else:
-            kind = "interior"
+        kind = _kind(
+            size,
+            None if new_env is None else (lambda sl=sl, m=m: new_env[sl][m].any()),
+            None if near_wall is None else (lambda sl=sl, m=m: _resolved(near_wall)[sl][m].any()),
+        )
         out.append(Island(k, size, kind, int(r + sl[0].start), int(c + sl[1].start), part))
     return out
+
+
+def _new_envelope(envelope, prev, envelope_prev) -> np.ndarray | None:
+    """Pixels of the object's section that start on this layer: its components resting on
+    neither the solid nor the section of the layer below (None without a section)."""
+    if envelope is None:
+        return None
+    below = prev if envelope_prev is None else (prev | envelope_prev)
+    elab, eids = unsupported(envelope, below)
+    lut = np.zeros(elab.max() + 1, dtype=bool)
+    lut[eids] = True
+    return lut[elab]
+
+
+def _kind(size: int, on_new_envelope, near_wall) -> str:
+    """An island's class from its size and two lazy tests (None: not known): does it lie on
+    a new piece of the object's section, does it touch the wall band."""
+    if size < SPECK_PX:
+        return "speck"
+    if on_new_envelope is None:
+        return "island"
+    if on_new_envelope():
+        return "overhang"
+    if near_wall is not None and near_wall():
+        return "boundary-stub"
+    return "interior"
 
 
 def _resolved(near_wall):

@@ -29,15 +29,6 @@ DIALECTS: dict[str, dict] = {
         "resend_ok": True,
         "ok": "ok",
     },
-    "marlin2.0-no-sensor": {  # a DLP board without thermistors: M105.cpp (Marlin 2.0.x)
-        "checksum": "Error:checksum mismatch, Last Line: {last}",
-        "lineno": "Error:Line Number is not Last Line Number+1, Last Line: {last}",
-        "no_n": None,
-        "resend": "Resend: {n}",
-        "resend_ok": True,
-        "ok": "ok",
-        "m105": "Error:No thermistors - no temperature",
-    },
     "marlin1": {  # Marlin 1.x / Prusa-Firmware: gcode_line_error(..., false) without resend
         "checksum": "Error:checksum mismatch, Last Line: {last}",
         "lineno": "Error:Line Number is not Last Line Number+1, Last Line: {last}",
@@ -62,6 +53,11 @@ DIALECTS: dict[str, dict] = {
         "resend_ok": False,
         "ok": "ok N{n} P15 B3",
     },
+}
+# a DLP board without thermistors answers M105 with an error (Marlin 2.0.x M105.cpp)
+DIALECTS["marlin2.0-no-sensor"] = {
+    **DIALECTS["marlin2"],
+    "m105": "Error:No thermistors - no temperature",
 }
 
 
