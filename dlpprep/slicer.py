@@ -393,8 +393,8 @@ class Slicer:
         buf = np.empty((min(step, max(1, r1 - r0)), wr), dtype=np.float32)
         ag, gx, gy = (np.empty_like(buf) for _ in range(3))
         raw = np.empty_like(buf) if sheet else None
+        hb, hxb, hit_b = np.empty_like(buf), np.empty_like(buf), np.empty(buf.shape, dtype=bool)
         hpx, hpy = np.float32(0.5 * px), np.float32(0.5 * py)
-        vmax = (np.abs(v).max(axis=1), np.abs(dv).max(axis=1)) if wr else None
         # band pixels by tile: band is sorted by flat index, so each tile's are one run
         tile_starts = np.arange(r0, r1, step)
         cuts = np.searchsorted(band, np.append(tile_starts, r1) * w)
@@ -419,17 +419,16 @@ class Slicer:
             np.less(g, 0, out=dst.view(np.bool_))
             dst *= np.uint8(255)
             # the tangent line crosses the pixel where |g| < half g's change across it,
-            # h = |∂g/∂y|·py/2 + |∂g/∂x|·px/2; it is bounded on the tile by the factors'
-            # maxima, so only pixels under that bound (~1 in 8) are tested, with the same
-            # float32 operations as a whole-tile test: the same pixels, in order
+            # h = |∂g/∂y|·py/2 + |∂g/∂x|·px/2, tested on the whole tile while it is in
+            # cache (~1 pixel in 20 is hit; gathering candidates first was 1.7× slower)
+            h, h_x = hb[:n], hxb[:n]
+            np.abs(gy_t, out=h)
+            h *= hpy
+            np.abs(gx_t, out=h_x)
+            h_x *= hpx
+            h += h_x
             np.abs(g, out=a_t)
-            near = np.flatnonzero(
-                np.less(a_t, _crossing_bound(u, sep.du[r : r + n], vmax, hpx, hpy))
-            )
-            gxn, gyn = gx_t.ravel()[near], gy_t.ravel()[near]
-            hn = np.abs(gyn) * hpy
-            hn += np.abs(gxn) * hpx
-            hit = near[np.less(a_t.ravel()[near], hn)]
+            hit = np.flatnonzero(np.less(a_t, h, out=hit_b[:n]))
             if wr == w:  # the tile is whole rows of the window
                 at = hit + r * w
             else:
@@ -574,17 +573,6 @@ class Slicer:
 def _to_u8(cov: np.ndarray) -> np.ndarray:
     """Coverage (float32) to the 8-bit grey level, as :meth:`Slicer.window_mask` rounds it."""
     return np.rint(np.asarray(cov, dtype=np.float32) * 255.0).astype(np.uint8)
-
-
-def _crossing_bound(u: np.ndarray, du: np.ndarray, vmax, hpx, hpy) -> np.float32:
-    """An upper bound, over a tile of rows (factors ``u``, ``du``; column maxima ``vmax`` =
-    (max |v|, max |∂v|) per rank), of ``|∂g/∂y|·hpy + |∂g/∂x|·hpx`` for g = u·v: each
-    derivative is a rank-r sum bounded term by term, inflated by 1 % and a little more for
-    float32 rounding (so no pixel the exact test would take is left out)."""
-    v_max, dv_max = vmax
-    gx = float(np.abs(u).max(axis=0) @ dv_max)  # |∂g/∂x| = |Σ u_k ∂v_k|
-    gy = float(np.abs(du).max(axis=0) @ v_max)  # |∂g/∂y| = |Σ ∂u_k v_k|
-    return np.float32(1.01 * (gy * float(hpy) + gx * float(hpx)) + 1e-6)
 
 
 def _crossed_area(out: np.ndarray, found: list, band: np.ndarray, px: float, py: float):
@@ -787,7 +775,7 @@ def edge_coverage(
 
 
 def _pixel_area(f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: float) -> np.ndarray:
-    """Area fraction of a px × py pixel where ``f + fx·dx + fy·dy < 0`` (1-D arrays)."""
+    """Area fraction of a px × py pixel where ``f + fx·dx + fy·dy < 0`` (1-D float32 arrays)."""
     ap = np.abs(fx) * np.float32(px)
     bp = np.abs(fy) * np.float32(py)
     sp = ap + bp
@@ -798,6 +786,19 @@ def _pixel_area(f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: fl
     corner = s * s / two_ab
     middle = (s - lo_ * np.float32(0.5)) / np.maximum(hi_, eps)
     far = np.float32(1.0) - (sp - s) ** 2 / two_ab
-    area = np.where(s < lo_, corner, np.where(s < hi_, middle, far))
-    area = np.where(s <= 0, np.float32(0.0), np.where(s >= sp, np.float32(1.0), area))
-    return np.clip(area, 0.0, 1.0).astype(np.float32)
+    area = _select(s < lo_, corner, _select(s < hi_, middle, far))
+    area = _select(s <= 0, np.float32(0.0), _select(s >= sp, np.float32(1.0), area))
+    return np.clip(area, 0.0, 1.0, out=area)
+
+
+def _select(mask: np.ndarray, a, b: np.ndarray) -> np.ndarray:
+    """``np.where(mask, a, b)`` for float32 ``b`` and float32 ``a`` (array or scalar), bit for
+    bit, by integer masks: no branch per element. On the scattered masks of edge pixels
+    np.where's loop mispredicts (4.6 ns per element measured, against 0.75 ns here)."""
+    k = mask.astype(np.int32)
+    np.negative(k, out=k)  # all ones where mask
+    bi = b.view(np.int32)
+    x = np.bitwise_xor(np.asarray(a, dtype=np.float32).view(np.int32), bi)
+    x &= k
+    x ^= bi
+    return x.view(np.float32)

@@ -146,19 +146,65 @@ def test_gradient_tiles_do_not_change_the_layer(monkeypatch, spec):
             assert np.array_equal(s.window_mask(k), want)
 
 
-@pytest.mark.parametrize("spec", ["vertical", "45", {"rx": 20, "ry": 10, "rz": 5}])
-@pytest.mark.parametrize("lattice", ["gyroid", "gyroid-sheet", "schwarz-p"])
-def test_gradient_crossing_bound_leaves_no_crossed_pixel_out(monkeypatch, spec, lattice):
-    """The tile bound only skips pixels: with it replaced by +inf (every pixel given the exact
-    crossing test) the anti-aliased layers are the same."""
-    s = _setup(spec, "gradient", size=(5, 5, 3))
-    d = design_scaffold(lattice, 900, None, 0.7)
-    sl = Slicer(SliceSetup(s.printer, s.shape, s.placement, 0.05, d, antialias="gradient"))
-    ks = (3, sl.setup.layer_count // 2, sl.setup.layer_count - 4)
-    ref = [sl.window_mask(k) for k in ks]
-    monkeypatch.setattr(slicer_mod, "_crossing_bound", lambda *a: np.float32(np.inf))
-    for k, want in zip(ks, ref, strict=True):
-        assert np.array_equal(sl.window_mask(k), want)
+def _clipped_square_area(f: float, fx: float, fy: float, px: float, py: float) -> float:
+    """Area fraction of the px × py pixel (centred on 0) where f + fx·x + fy·y < 0, by clipping
+    the square's polygon to the half-plane (Sutherland–Hodgman) and the shoelace formula."""
+    square = [(-px / 2, -py / 2), (px / 2, -py / 2), (px / 2, py / 2), (-px / 2, py / 2)]
+    val = [f + fx * x + fy * y for x, y in square]
+    poly = []
+    for k in range(4):
+        (xa, ya), (xb, yb), va, vb = square[k], square[(k + 1) % 4], val[k], val[(k + 1) % 4]
+        if va < 0:
+            poly.append((xa, ya))
+        if (va < 0) != (vb < 0):
+            t = va / (va - vb)
+            poly.append((xa + t * (xb - xa), ya + t * (yb - ya)))
+    area = 0.5 * abs(
+        sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1], strict=True))
+    )
+    return area / (px * py)
+
+
+# a field's slope per mm: 0, or at least 1e-3 (below that the line's change across a pixel is
+# under 1e-4 of the field's unit, and the area of an edge through the centre is ill-posed)
+_SLOPE = st.just(0.0) | st.floats(1e-3, 30) | st.floats(-30, -1e-3)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    f=st.floats(-0.2, 0.2),
+    fx=_SLOPE,
+    fy=_SLOPE,
+    pitch=st.sampled_from([(0.05, 0.05), (0.019, 0.019), (0.03, 0.05)]),
+)
+def test_pixel_area_is_the_clipped_square(f, fx, fy, pitch):
+    """The closed-form area under a tangent line is the polygon clipping's, to float32."""
+    px, py = pitch
+    got = slicer_mod._pixel_area(
+        np.array([f], np.float32), np.array([fx], np.float32), np.array([fy], np.float32), px, py
+    )
+    f32 = [float(np.float32(v)) for v in (f, fx, fy)]
+    assert got.dtype == np.float32
+    assert got[0] == pytest.approx(_clipped_square_area(*f32, px, py), abs=2e-4)
+
+
+_F32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    b=st.lists(_F32, min_size=1, max_size=64),
+    data=st.data(),
+)
+def test_select_is_np_where_bit_for_bit(b, data):
+    """slicer._select is np.where to the bit (NaN payloads, −0, infinities), array or scalar."""
+    b = np.array(b, np.float32)
+    mask = np.array(data.draw(st.lists(st.booleans(), min_size=b.size, max_size=b.size)))
+    a = np.array(data.draw(st.lists(_F32, min_size=b.size, max_size=b.size)), np.float32)
+    for first in (a, np.float32(data.draw(_F32))):
+        got = slicer_mod._select(mask, first, b)
+        assert got.dtype == np.float32
+        assert np.array_equal(got.view(np.int32), np.where(mask, first, b).view(np.int32))
 
 
 @pytest.mark.parametrize(
