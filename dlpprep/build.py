@@ -240,8 +240,10 @@ def _render(k: int) -> RenderedLayer:
     if _WORKER.setup.antialias == "none":
         solid = float(_WORKER.binary_into(k, win))  # every window pixel written, counted
     else:
+        from dlpprep.inspect.analysis import grey_total
+
         win[...] = _WORKER.window_mask(k)
-        solid = float(image.sum(dtype=np.uint64)) / 255.0
+        solid = grey_total(image) / 255.0
     png = encode_gray_rows(rows)
     top = rows[::_THUMB_STEP, 1::_THUMB_STEP] > 127
     stats = _check_layer(k, image, off) if _CHECK else None

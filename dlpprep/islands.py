@@ -155,6 +155,17 @@ def _neighbour_steps(r: np.ndarray, c: np.ndarray, h: int, w: int) -> list:
     return out
 
 
+def _dilate8(m: np.ndarray) -> np.ndarray:
+    """``m`` grown by its 8 neighbours (a 3 × 3 dilation within the array, edges not wrapped)."""
+    d = m.copy()
+    d[:, 1:] |= m[:, :-1]
+    d[:, :-1] |= m[:, 1:]
+    e = d.copy()
+    e[1:] |= d[:-1]
+    e[:-1] |= d[1:]
+    return e
+
+
 class LayerComponents:
     """The 8-connected components of one layer that rest on nothing below, found once and
     shared by the support planning, pruning and island classification of that layer.
@@ -180,49 +191,39 @@ class LayerComponents:
             self.box = np.s_[0:0, 0:0]
         c = cur[self.box]
         self._w = max(1, c.shape[1])
-        idx = np.zeros(0, dtype=np.int64)
-        if below is not None:  # (the first layer stands on the platform: nothing is free)
-            idx = np.flatnonzero(np.greater(c, below[self.box]))  # c and not below
-        self._idx, self._lab, self.count = idx, np.zeros(len(idx), dtype=np.int64), 0
+        self._idx = self._lab = np.zeros(0, dtype=np.int64)  # box-flat pixels, their ids
+        self.count = 0
         self.held = np.ones(1, dtype=bool)
-        if len(idx):
+        if below is not None and c.size:  # (the first layer stands on the platform)
             self._label_new(c, below[self.box])
 
     def _label_new(self, c: np.ndarray, b: np.ndarray) -> None:
-        """The free components of the new pixels (those with no 8-neighbour on ``c & b``).
+        """The free components of the new pixels ``c & ~b`` (those with no 8-neighbour on
+        ``c & b``).
 
         A component touches old solid exactly when one of its pixels does, so the new pixels
-        with an old neighbour (most of them: growth at the rim of what is below) are found
-        first, by one gather per direction; the free components are then the components of
-        the rest (``lone``) that have no new neighbour outside it. Only those few pixels are
-        joined (8-neighbour pairs by binary search, scipy's connected_components); held
-        components are not kept (nothing can free them)."""
-        idx, (h, w) = self._idx, c.shape
-        r, cc = np.divmod(idx, w)
-        cf, bf = c.ravel(), b.ravel()
-        steps = _neighbour_steps(r, cc, h, w)
-        touches_old = np.zeros(idx.size, dtype=bool)
-        for off, ok in steps:
-            q = idx[ok] + off
-            touches_old[ok[cf[q] & bf[q]]] = True
-        lone = np.flatnonzero(~touches_old)  # positions in idx
-        self._idx = self._idx[:0]
-        self._lab = np.zeros(0, dtype=np.int64)
-        if lone.size == 0:
+        next to old solid (most of them: growth at the rim of what is below) are removed
+        first, with one 3 × 3 dilation of the old solid on the box (a few boolean passes, in
+        place of per-pixel gathers); the free components are then the components of the rest
+        (``lone``) that have no new neighbour outside it. Only those few pixels are joined
+        (8-neighbour pairs by binary search, scipy's connected_components); held components
+        are not kept (nothing can free them)."""
+        new = np.greater(c, b)
+        lone = np.greater(new, _dilate8(np.logical_and(c, b)))  # new, no old neighbour
+        at = np.flatnonzero(lone)
+        if at.size == 0:
             return
-        where = np.full(idx.size, -1, dtype=np.int64)  # position in lone, −1: touches old
-        where[lone] = np.arange(lone.size)
-        at = idx[lone]
+        (h, w), newf, lonef = c.shape, new.ravel(), lone.ravel()
+        r, cc = np.divmod(at, w)
         src, dst, held_px = [], [], []
-        for (off, ok), later in zip(_neighbour_steps(r[lone], cc[lone], h, w), _LATER, strict=True):
+        for (off, ok), later in zip(_neighbour_steps(r, cc, h, w), _LATER, strict=True):
             q = at[ok] + off
-            nw = cf[q] & ~bf[q]
-            pos = where[np.searchsorted(idx, q[nw])]
-            k = ok[nw]
-            held_px.append(k[pos < 0])  # a new neighbour that touches old: held
+            nw, alone = newf[q], lonef[q]
+            held_px.append(ok[nw > alone])  # a new neighbour that touches old: held
             if later:  # each lone-lone pair once
-                src.append(k[pos >= 0])
-                dst.append(pos[pos >= 0])
+                pair = ok[alone]
+                src.append(pair)
+                dst.append(np.searchsorted(at, q[alone]))
         self._keep_free(at, np.concatenate(src), np.concatenate(dst), np.concatenate(held_px))
 
     def _keep_free(self, at, src, dst, held_px) -> None:

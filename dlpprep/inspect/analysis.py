@@ -267,7 +267,7 @@ def layer_stats(
     shape = shape or img.shape
     box, crop = _solid_window(img, threshold)
     if box is None:
-        cov = float(img.sum(dtype=np.uint64)) / 255.0
+        cov = grey_total(img) / 255.0
         return LayerStats(shape, cov, None, np.zeros((0, 2)), []), None
     box = (box[0] + offset[0], box[1] + offset[0], box[2] + offset[1], box[3] + offset[1])
     solid = crop[0]
@@ -328,6 +328,12 @@ def analysis_from_stats(
     return res
 
 
+def grey_total(img: np.ndarray) -> int:
+    """Sum of a 2-D uint8 layer's grey levels (row sums in uint32 first: 2× numpy's direct
+    uint64 sum, exact below 16.8 M pixels a row)."""
+    return int(img.sum(axis=1, dtype=np.uint32).sum(dtype=np.uint64)) if img.size else 0
+
+
 def _solid_window(img: np.ndarray, threshold: int):
     """Bounding box (row0, row1, col0, col1) of the solid pixels, with (solid crop, grey
     coverage of the whole layer); (None, None) for a layer without solid."""
@@ -337,7 +343,7 @@ def _solid_window(img: np.ndarray, threshold: int):
     band = img[rows[0] : rows[-1] + 1]
     cols = np.flatnonzero(band.any(axis=0))
     nz = band[:, cols[0] : cols[-1] + 1]
-    coverage = float(nz.sum(dtype=np.uint64)) / 255.0
+    coverage = grey_total(nz) / 255.0
     solid = nz >= threshold
     sr = np.flatnonzero(solid.any(axis=1))
     if sr.size == 0:
