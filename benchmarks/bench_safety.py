@@ -19,7 +19,8 @@ REPO = Path(__file__).resolve().parents[1]
 _RENDER = """
 import resource, sys
 from pathlib import Path
-from dlpprep.build import _reuse_freed_memory, make_slicer, resolve
+from dlpprep.build import make_slicer, resolve
+from dlpprep.memory import reuse_freed_memory
 from dlpprep.export.png import encode_gray
 from dlpprep.job import parse_job
 aa, skin = sys.argv[1], float(sys.argv[2])
@@ -28,7 +29,7 @@ job = {"name": "m", "printer": "generic-dlp-1080p", "object": {"box": {"size_mm"
        "slicing": {"antialias": aa}}
 spec, base = parse_job(job, Path("."))
 j = resolve(spec, base, Path("unused.zip"))
-_reuse_freed_memory()
+reuse_freed_memory()
 s = make_slicer(j.setup)
 r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 for k in range(0, j.layer_count, 4):

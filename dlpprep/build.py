@@ -8,7 +8,6 @@ setup is inherited once, each layer comes back as its PNG bytes and a tiny top-v
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import hashlib
 import math
 import multiprocessing as mp
@@ -28,6 +27,7 @@ from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
 from dlpprep.limits import MIN_FEATURE_PX
+from dlpprep.memory import reuse_freed_memory
 from dlpprep.plate import PlateSetup, PlateSlicer, plate_setup
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
 from dlpprep.safety import (
@@ -179,26 +179,9 @@ def make_slicer(setup: PlateSetup) -> Slicer | PlateSlicer:
     return setup.slicer()
 
 
-def _reuse_freed_memory() -> None:
-    """Ask glibc to keep freed layer-sized buffers for reuse instead of unmapping them.
-
-    Every layer allocates a few dozen full-frame temporaries; above glibc's mmap threshold each
-    one is a fresh mapping whose pages fault in zeroed, every time. Raising the thresholds makes
-    them reuse the same memory: anti-aliased full-HD layers 38 → 24 ms (measured). The working
-    set stays what one layer needs. Not glibc (macOS, musl, Windows): nothing happens.
-    """
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        m_trim_threshold, m_mmap_threshold = -1, -3
-        libc.mallopt(m_mmap_threshold, 1 << 30)
-        libc.mallopt(m_trim_threshold, 1 << 30)
-    except (OSError, AttributeError):
-        pass
-
-
 def _init_worker(setup: PlateSetup, step: int, check: bool = False, parts: Any = None) -> None:
     global _WORKER, _THUMB_STEP, _CHECK, _BELOW, _FRAME, _PARTS, _CLASSIFY
-    _reuse_freed_memory()
+    reuse_freed_memory()
     _WORKER = setup.slicer()
     _CLASSIFY = setup.bare  # a plate's islands are classified by its prepare pass
     _THUMB_STEP = step

@@ -110,7 +110,9 @@ def build(job_file, output, fmt, jobs, antialias, strict, check, compensate, qui
     from dlpprep.build import build as run_build
     from dlpprep.build import resolve
     from dlpprep.job import load_job
+    from dlpprep.memory import reuse_freed_memory
 
+    reuse_freed_memory()  # a command-line run: the plate's prepare pass and checks reuse it
     spec, base = load_job(job_file)
     if antialias:
         spec.slicing.antialias = antialias

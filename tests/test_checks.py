@@ -4,6 +4,7 @@ exact transform; islands against an independent flood fill; solid parts get no p
 
 from __future__ import annotations
 
+import os
 from collections import deque
 from pathlib import Path
 
@@ -105,6 +106,46 @@ def test_sampled_feature_sizes_match_the_exact_transform(tmp_path):
     assert exact.strut_um - sampled.strut_um <= pitch
     assert exact.pore_um - sampled.pore_um <= pitch
     assert 0.9 * 300 <= sampled.strut_um <= 1.2 * 300
+    # the bands on two forked processes (as inspect runs them): the same sizes
+    pooled = measure_sampled(
+        arc.iter_layers,
+        n,
+        res.bbox,
+        res.hulls,
+        arc.pixel_pitch_um,
+        0.05,
+        128,
+        0.6,
+        cell_mm=job.design.cell_size_mm,
+        bands=(0.25, 0.5, 0.75),
+        solid_layers=(nz[0], nz[-1] + 1),
+        mapper=lambda fn, bands: par.fork_map(fn, bands, 2),
+    )
+    assert pooled == sampled
+
+
+def test_fork_map_runs_a_closure_in_order_and_raises_its_error(tmp_path):
+    """fork_map's function is inherited, not pickled (here a closure over an open file);
+    results come back in order; a worker's exception reaches the caller."""
+    f = (tmp_path / "n.txt").open("w+")
+    f.write("7")
+    f.flush()
+
+    def add_file(x: int) -> tuple[int, int]:
+        f.seek(0)
+        return x + int(f.read()), os.getpid()
+
+    got = par.fork_map(add_file, list(range(6)), 2)
+    assert [g[0] for g in got] == [7, 8, 9, 10, 11, 12]
+    assert len({g[1] for g in got} - {os.getpid()}) >= 1  # not run in this process
+
+    def fail(x: int) -> int:
+        raise ValueError(f"item {x}")
+
+    with pytest.raises(ValueError, match="item"):
+        par.fork_map(fail, [1, 2], 2)
+    assert par.fork_map(add_file, [1], 2) == [(8, os.getpid())]  # one item: in turn
+    f.close()
 
 
 def _flood_islands(solid: np.ndarray, below: np.ndarray) -> list[tuple[int, tuple]]:

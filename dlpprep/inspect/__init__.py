@@ -20,7 +20,7 @@ from dlpprep.inspect.analysis import (
 )
 from dlpprep.inspect.curing import check_exposure
 from dlpprep.inspect.features import measure_sampled
-from dlpprep.inspect.parallel import analyse_layers
+from dlpprep.inspect.parallel import analyse_layers, fork_map
 from dlpprep.inspect.parts import PartsMask
 from dlpprep.inspect.readers import Archive, open_archive
 from dlpprep.islands import Island
@@ -64,7 +64,7 @@ def inspect_archive(
         res = analysis_from_stats(archive, threshold, stats, mask if stats[0].parts else None)
     res.designed = _designed(archive)
     if features and res.bbox is not None:
-        res.features = _feature_sizes(res, archive, threshold, feature_band)
+        res.features = _feature_sizes(res, archive, threshold, feature_band, jobs)
     if resin is None:
         resin = _resin_from_json(archive)
     if irradiance_mw_dm2 is None:
@@ -85,9 +85,12 @@ def inspect_archive(
     return res
 
 
-def _feature_sizes(res: Analysis, archive: Archive, threshold: int, band: bool):
-    """Realised strut (and, in a porous part, pore) sizes on sampled sections; on a plate, of
-    its first part alone (pad and pillars left out, :mod:`dlpprep.inspect.parts`)."""
+def _feature_sizes(
+    res: Analysis, archive: Archive, threshold: int, band: bool, jobs: int | None = None
+):
+    """Realised strut (and, in a porous part, pore) sizes on sampled sections, the bands on
+    ``jobs`` processes; on a plate, of its first part alone (pad and pillars left out,
+    :mod:`dlpprep.inspect.parts`)."""
     sizes = [v for k, v in res.designed.items() if k in ("strut_um", "pore_um")]
     window = 0.6 * max(sizes) / 1000.0 if sizes else DEFAULT_WINDOW_MM
     window = max(window, 3 * max(archive.pixel_pitch_um) / 1000.0)
@@ -118,6 +121,7 @@ def _feature_sizes(res: Analysis, archive: Archive, threshold: int, band: bool):
         bands=(0.5,) if band else (0.25, 0.5, 0.75),
         pores=porous,
         solid_layers=(nz[0], nz[-1] + 1),
+        mapper=lambda fn, bands: fork_map(fn, bands, jobs),
     )
 
 

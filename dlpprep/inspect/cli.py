@@ -72,8 +72,10 @@ def inspect(
     """Recompute layer count, exposure, volume, porosity and issues of a slice ARCHIVE
     (ChiTuBox zip, Prusa SL1/SL1S or PNG folder), without trusting its metadata."""
     from dlpprep.inspect import inspect_archive, open_archive
+    from dlpprep.memory import reuse_freed_memory
     from dlpprep.profiles import load_printer, load_resin
 
+    reuse_freed_memory()  # a command-line run: its readers inherit it
     rp = load_resin(resin) if resin else None
     irr = irradiance
     if irr is None and printer:

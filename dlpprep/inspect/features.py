@@ -171,6 +171,7 @@ def measure_sampled(
     tiles: int = 2,
     pores: bool = True,
     solid_layers: tuple[int, int] | None = None,
+    mapper: Callable[[Callable, list], list] | None = None,
 ) -> FeatureSizes:
     """Largest inscribed spheres on sampled sections: ``bands`` (fractions of the solid's
     height, each 2 windows + 1 cell tall) × ``tiles`` tiles per phase (one cell square, at
@@ -180,6 +181,8 @@ def measure_sampled(
     (a pixel's nearest other-phase pixel within the radius always lies in its padded tile);
     the whole-stack maximum can only be larger (docs/inspect.md gives the measured spread).
     ``read_layers(lo, hi)`` yields layers lo..hi−1; ``pores`` False skips the void phase.
+    ``mapper(fn, bands)``: how the bands are measured (default in turn; inspect passes a
+    process pool), each band on its own, so the result does not depend on it.
     """
     px, py = pitch_um[0] / 1000.0, pitch_um[1] / 1000.0
     radius = max(1, math.ceil(window_mm / layer_mm - 1e-9))
@@ -189,11 +192,14 @@ def measure_sampled(
     tile_px = int(min(256, max(32, math.ceil(cell / min(px, py)))))
     lo_k, hi_k = solid_layers if solid_layers else (0, layer_count)
     half = math.ceil((2 * window_mm + cell) / layer_mm / 2)
-    best_s = best_v = 0.0
     geo = _Geometry(bbox, hulls, (py, px), threshold, pores)
-    for lo, mid, hi in band_ranges(bands, half, lo_k, hi_k, layer_count):
-        rs, rv = _band(read_layers, lo, mid, hi, geo, layer_mm, radius, margin, tile_px, tiles)
-        best_s, best_v = max(best_s, rs), max(best_v, rv)
+
+    def one(band: tuple[int, int, int]) -> tuple[float, float]:
+        return _band(read_layers, *band, geo, layer_mm, radius, margin, tile_px, tiles)
+
+    ranges = band_ranges(bands, half, lo_k, hi_k, layer_count)
+    got = (mapper or _in_turn)(one, ranges)
+    best_s, best_v = max(r[0] for r in got), max(r[1] for r in got)
     p = (px + py) / 2.0
     capped_s, capped_v = best_s >= limit - 1e-9, best_v >= limit - 1e-9
     rs, rv = min(best_s, limit), min(best_v, limit)
@@ -204,6 +210,10 @@ def measure_sampled(
     return FeatureSizes(
         size(rs), size(rv) if pores else None, capped_s, capped_v, limit, p * 1000.0
     )
+
+
+def _in_turn(fn: Callable, items: list) -> list:
+    return [fn(x) for x in items]
 
 
 def band_ranges(bands, half: int, lo_k: int, hi_k: int, n: int) -> list[tuple[int, int, int]]:

@@ -22,6 +22,7 @@ from dlpprep.inspect.analysis import (
 )
 from dlpprep.inspect.parts import PartsMask
 from dlpprep.inspect.readers import Archive
+from dlpprep.memory import reuse_freed_memory
 from dlpprep.safety import signals_blocked, worker_signals
 
 CHUNK_LAYERS = 24  # one extra decode per chunk: ~4 % more work for far fewer hand-offs
@@ -32,6 +33,7 @@ def _init(archive: Archive, threshold: int, min_support_px: int, parts) -> None:
     """A reader process: SIGINT ignored (the parent decides), SIGTERM ends it quietly."""
     global _READER
     worker_signals()
+    reuse_freed_memory()
     _READER = (archive, threshold, min_support_px, parts)
 
 
@@ -87,6 +89,37 @@ def archive_layer_stats(
             if progress:
                 progress(len(out))
     return out
+
+
+_TASK: Callable | None = None  # fork_map's function, inherited by its forked workers
+
+
+def _init_task() -> None:
+    worker_signals()
+    reuse_freed_memory()
+
+
+def _call_task(item):
+    assert _TASK is not None
+    return _TASK(item)
+
+
+def fork_map(fn: Callable, items: list, jobs: int | None = None) -> list:
+    """``[fn(x) for x in items]`` on up to ``jobs`` forked processes (default: cores), in
+    order. ``fn`` need not pickle (a closure over an open archive): the workers inherit it;
+    only the items and results cross. In turn where fork is missing or one process would do."""
+    global _TASK
+    jobs = min(jobs or os.cpu_count() or 1, len(items))
+    if jobs <= 1 or "fork" not in mp.get_all_start_methods():
+        return [fn(x) for x in items]
+    _TASK = fn
+    try:
+        with contextlib.ExitStack() as stack:  # leaving it (done, error, signal) ends them
+            with signals_blocked():
+                pool = stack.enter_context(mp.get_context("fork").Pool(jobs, _init_task))
+            return pool.map(_call_task, items, chunksize=1)
+    finally:
+        _TASK = None
 
 
 def analyse_layers(
