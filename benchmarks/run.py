@@ -223,8 +223,9 @@ def slope(
 ) -> dict:
     """layers/s between two heights of one job (start-up cancels), each height built
     ``repeat`` times and its fastest run kept (one run's start-up varies by ±0.3 s, which
-    alone moved a 200-layer slope by 20 %), and the taller's peak RSS."""
-    runs = []
+    alone moved a 200-layer slope by 20 %), the same from the slowest runs, and the taller's
+    peak RSS."""
+    runs, slowest = [], []
     for h in heights_mm:
         size = list(job["object"]["box"]["size_mm"][:2]) + [h]
         p = write_job(tmp, dict(job, object={"box": {"size_mm": size}}), f"{name}{h:g}")
@@ -233,11 +234,13 @@ def slope(
             tries.append(run_build(p, tmp / f"{name}{h:g}.zip", "--jobs", "2", *args))
             (tmp / f"{name}{h:g}.zip").unlink()
         runs.append(min(tries, key=lambda r: r["s"]))
+        slowest.append(max(r["s"] for r in tries))
     lo, hi = runs
     return {
         "layers": [lo["layers"], hi["layers"]],
         "s": [lo["s"], hi["s"]],
         "layers_per_s": (hi["layers"] - lo["layers"]) / (hi["s"] - lo["s"]),
+        "layers_per_s_slowest": (hi["layers"] - lo["layers"]) / (slowest[1] - slowest[0]),
         "maxrss_mb": hi["maxrss_mb"],
         "runs_per_height": repeat,
     }
@@ -291,7 +294,8 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
         (
             f"build 11520×5120 binary (19 µm, 200 × 90 mm), slope {hk[0]:g}→{hk[1]:g} mm",
             f"{k12['layers_per_s']:.1f} layers/s",
-            f"target ≥ 20; {k12['maxrss_mb']:.0f} MB peak (target < 600)",
+            f"target ≥ 20; slowest runs {k12['layers_per_s_slowest']:.1f}; "
+            f"{k12['maxrss_mb']:.0f} MB peak (target < 600)",
         )
     )
     rows.append(
@@ -311,7 +315,8 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
         (
             f"build 1920×1080 anti-aliased (gradient), slope {hd[0]:g}→{hd[1]:g} mm",
             f"{aa['layers_per_s']:.0f} layers/s",
-            f"target ≥ 100; floor: binary, same job {binary['layers_per_s']:.0f} layers/s",
+            f"target ≥ 100; slowest runs {aa['layers_per_s_slowest']:.0f}; floor: binary, "
+            f"same job {binary['layers_per_s']:.0f} layers/s",
         )
     )
     n = 8 if quick else 30
@@ -361,8 +366,16 @@ def decode_floor(path: Path, procs: int = 2) -> float:
     return n / (time.perf_counter() - t)
 
 
-def run_inspect(path: Path) -> dict:
-    """`dlpprep inspect --json` in a fresh process: wall time, peak RSS of it and its workers."""
+def run_inspect(path: Path, repeat: int = 3) -> dict:
+    """`dlpprep inspect --json` in a fresh process, ``repeat`` times: the fastest run's wall
+    time and peak RSS (of it and its workers), and every run's time."""
+    runs = [_inspect_once(path) for _ in range(repeat)]
+    best = min(runs, key=lambda r: r["s"])
+    return dict(best, runs_s=[r["s"] for r in runs])
+
+
+def _inspect_once(path: Path) -> dict:
+    """One `dlpprep inspect --json` in a fresh process: wall time, peak RSS with workers."""
     code = (
         "import resource, subprocess, sys, time, json;"
         "t=time.perf_counter();"
@@ -388,9 +401,10 @@ def check_rows(
         out["inspect_full_hd"] = dict(ins, layers=n, floor_layers_per_s=floor)
         rows.append(
             (
-                f"inspect 1920×1080, {n} layers (start-up included)",
+                f"inspect 1920×1080, {n} layers (start-up included, fastest of 3)",
                 f"{n / ins['s']:.0f} layers/s",
-                f"target ≥ 100; floor: reading + inflating them {floor:.0f} layers/s",
+                f"target ≥ 100; slowest {n / max(ins['runs_s']):.0f}; floor: reading + "
+                f"inflating them {floor:.0f} layers/s",
             )
         )
     vert = REPO / "examples" / ("vertebra-L2-45.yaml")
@@ -414,9 +428,11 @@ def check_rows(
         out["inspect_vertebra"] = dict(ins, floor_layers_per_s=floor)
         rows.append(
             (
-                f"inspect --json of the vertebra L2 archive ({open_layers(vert_zip)} layers)",
+                f"inspect --json of the vertebra L2 archive ({open_layers(vert_zip)} layers, "
+                "fastest of 3)",
                 f"{ins['s']:.1f} s, {ins['maxrss_mb']:.0f} MB",
-                f"target ≤ 20 s, < 400 MB; floor: reading + inflating {floor:.0f} layers/s",
+                f"target ≤ 20 s, < 400 MB; slowest {max(ins['runs_s']):.1f} s; floor: reading "
+                f"+ inflating {floor:.0f} layers/s",
             )
         )
     return rows

@@ -124,28 +124,27 @@ def test_sampled_feature_sizes_match_the_exact_transform(tmp_path):
     assert pooled == sampled
 
 
-def test_fork_map_runs_a_closure_in_order_and_raises_its_error(tmp_path):
-    """fork_map's function is inherited, not pickled (here a closure over an open file);
-    results come back in order; a worker's exception reaches the caller."""
-    f = (tmp_path / "n.txt").open("w+")
-    f.write("7")
-    f.flush()
+def test_fork_map_runs_a_closure_in_order_and_raises_its_error():
+    """fork_map's function is inherited, not pickled (here a local closure over a generator,
+    neither of which pickles); results come back in order; a worker's exception reaches the
+    caller."""
+    unpicklable = (i for i in range(3))
+    base = {"n": 7}
 
-    def add_file(x: int) -> tuple[int, int]:
-        f.seek(0)
-        return x + int(f.read()), os.getpid()
+    def add(x: int) -> tuple[int, int]:
+        assert unpicklable is not None
+        return x + base["n"], os.getpid()
 
-    got = par.fork_map(add_file, list(range(6)), 2)
+    got = par.fork_map(add, list(range(6)), 2)
     assert [g[0] for g in got] == [7, 8, 9, 10, 11, 12]
-    assert len({g[1] for g in got} - {os.getpid()}) >= 1  # not run in this process
+    assert os.getpid() not in {g[1] for g in got}  # run in the workers
 
     def fail(x: int) -> int:
         raise ValueError(f"item {x}")
 
     with pytest.raises(ValueError, match="item"):
         par.fork_map(fail, [1, 2], 2)
-    assert par.fork_map(add_file, [1], 2) == [(8, os.getpid())]  # one item: in turn
-    f.close()
+    assert par.fork_map(add, [1], 2) == [(8, os.getpid())]  # one item: in turn
 
 
 def _flood_islands(solid: np.ndarray, below: np.ndarray) -> list[tuple[int, tuple]]:
