@@ -27,6 +27,7 @@ from dlpprep.export.png import encode_gray_rows, encode_rgb
 from dlpprep.exposure import ExposurePlan, estimate_print_time_s, plan_for
 from dlpprep.job import JobSpec
 from dlpprep.limits import MIN_FEATURE_PX
+from dlpprep.masks import grey_total
 from dlpprep.memory import reuse_freed_memory
 from dlpprep.plate import PlateSetup, PlateSlicer, plate_setup
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
@@ -223,8 +224,6 @@ def _render(k: int) -> RenderedLayer:
     if _WORKER.setup.antialias == "none":
         solid = float(_WORKER.binary_into(k, win))  # every window pixel written, counted
     else:
-        from dlpprep.inspect.analysis import grey_total
-
         win[...] = _WORKER.window_mask(k)
         solid = grey_total(image) / 255.0
     png = encode_gray_rows(rows)

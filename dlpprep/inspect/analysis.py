@@ -29,6 +29,7 @@ from dlpprep.inspect.features import FeatureSizes
 from dlpprep.inspect.readers import Archive
 from dlpprep.islands import Island, floating, plain_kind
 from dlpprep.limits import MIN_FEATURE_PX
+from dlpprep.masks import grey_total
 
 MONTAGE_LAYERS = 12
 
@@ -326,12 +327,6 @@ def analysis_from_stats(
     if parts_mask is not None:
         res.parts = parts_analysis(parts_mask, stats)
     return res
-
-
-def grey_total(img: np.ndarray) -> int:
-    """Sum of a 2-D uint8 layer's grey levels (row sums in uint32 first: 2× numpy's direct
-    uint64 sum, exact below 16.8 M pixels a row)."""
-    return int(img.sum(axis=1, dtype=np.uint32).sum(dtype=np.uint64)) if img.size else 0
 
 
 def _solid_window(img: np.ndarray, threshold: int):
