@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from PIL import Image
 
 from dlpprep.export import WRITERS, ArchiveMeta, ArchiveTotals, LayerRecord
@@ -244,3 +246,48 @@ def test_build_strict_fails_on_under_cure(tmp_path, write_job):
     proc = run_cli("build", job, "-o", tmp_path / "t.zip", "-q", "--strict")
     assert proc.returncode == 2
     assert "under-cure" in proc.stderr and "--strict" in proc.stderr
+
+
+def _corner_hull(solid: np.ndarray) -> tuple[float, set]:
+    """Reference: the convex hull of all four corners of every solid pixel, by Andrew's
+    monotone chain in exact integer arithmetic (no row-extreme reasoning)."""
+    r, c = np.nonzero(solid)
+    pts = sorted(
+        {(x, y) for x0, y0 in zip(c, r, strict=True) for x in (x0, x0 + 1) for y in (y0, y0 + 1)}
+    )
+
+    def cross(o, a, b) -> int:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    chain: list = []
+    for seq in (pts, pts[::-1]):
+        part: list = []
+        for p in seq:
+            while len(part) >= 2 and cross(part[-2], part[-1], p) <= 0:
+                part.pop()
+            part.append(p)
+        chain += part[:-1]
+    area2 = sum(
+        x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(chain, chain[1:] + chain[:1], strict=True)
+    )
+    return abs(area2) / 2.0, set(chain)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.integers(1, 40),
+    st.integers(1, 200),  # wider than the 64 end columns searched first
+    st.floats(0.002, 0.95),
+    st.integers(0, 2**32 - 1),
+)
+def test_hull_is_the_hull_of_every_pixel_corner(h, w, p, seed):
+    """geometry.hull keeps only rows whose ends reach out (and scans the row ends first): its
+    area and vertices are those of the hull of all pixel corners."""
+    rng = np.random.default_rng(seed)
+    solid = rng.random((h, w)) < p
+    if not solid.any():
+        solid[rng.integers(h), rng.integers(w)] = True
+    area, verts = hull(solid)
+    want_area, want_verts = _corner_hull(solid)
+    assert area == pytest.approx(want_area, abs=1e-9)
+    assert {(int(x), int(y)) for x, y in verts} == want_verts

@@ -14,22 +14,25 @@ def hull(solid: np.ndarray) -> tuple[float, np.ndarray]:
     """Area (px²) and counter-clockwise vertices (x, y) of the convex hull of the solid pixels
     (their squares, not their centres, so a filled rectangle's hull is that rectangle).
 
-    Only each row's leftmost and rightmost pixel can be hull vertices, so the hull is taken of
-    at most 4 points per row.
+    Only each row's leftmost and rightmost pixel can be hull vertices, and of those only the
+    rows whose leftmost (rightmost) pixel lies strictly further out than every row above it or
+    every row below it (:func:`_outer_rows`): any other lies between a row above and a row
+    below that reach as far, so it is no vertex. The hull is taken of their square corners.
     """
     rows = np.flatnonzero(solid.any(axis=1))
     if rows.size == 0:
         return 0.0, np.zeros((0, 2))
     sub = solid[rows]
     left = sub.argmax(axis=1)
-    right = sub.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
+    right = sub.shape[1] - 1 - _last_true(sub)
     r = rows.astype(float)
+    lk, rk = _outer_rows(left), _outer_rows(-right)
     pts = np.concatenate(
         [
-            np.stack([left, r], 1),
-            np.stack([left, r + 1], 1),
-            np.stack([right + 1.0, r], 1),
-            np.stack([right + 1.0, r + 1], 1),
+            np.stack([left[lk], r[lk]], 1),
+            np.stack([left[lk], r[lk] + 1], 1),
+            np.stack([right[rk] + 1.0, r[rk]], 1),
+            np.stack([right[rk] + 1.0, r[rk] + 1], 1),
         ]
     ).astype(float)
     try:
@@ -37,6 +40,35 @@ def hull(solid: np.ndarray) -> tuple[float, np.ndarray]:
     except QhullError:  # pragma: no cover - corner points never all lie on one line
         return float(np.count_nonzero(solid)), pts
     return float(h.volume), pts[h.vertices]
+
+
+def _outer_rows(x: np.ndarray) -> np.ndarray:
+    """Rows i whose x[i] is below every x above it or below every x below it (strictly; the
+    first and last row always)."""
+    big = np.iinfo(np.int64).max
+    above = np.minimum.accumulate(np.concatenate(([big], x[:-1].astype(np.int64))))
+    below = np.minimum.accumulate(np.concatenate(([big], x[:0:-1].astype(np.int64))))[::-1]
+    return np.flatnonzero((x < above) | (x < below))
+
+
+def _reverse_argmax(sub: np.ndarray) -> np.ndarray:
+    return sub[:, ::-1].argmax(axis=1)
+
+
+def _last_true(sub: np.ndarray, tail: int = 64) -> np.ndarray:
+    """Per row of a boolean array with a True in every row: how far its last True lies from the
+    row's end (0: the last column). The last ``tail`` columns are searched first (a reversed
+    scan of the whole row is 20× slower than a forward one), the rest only for rows without a
+    True there."""
+    w = sub.shape[1]
+    if w <= tail:
+        return _reverse_argmax(sub)
+    end = sub[:, w - tail :]
+    out = _reverse_argmax(end)
+    miss = np.flatnonzero(~end.any(axis=1))
+    if miss.size:
+        out[miss] = tail + _reverse_argmax(sub[miss, : w - tail])
+    return out
 
 
 def hull_mask(
