@@ -88,19 +88,9 @@ def test_sampled_feature_sizes_match_the_exact_transform(tmp_path):
         arc.iter_layers(), res.bbox, res.hulls, arc.pixel_pitch_um, 0.05, 128, 0.6, None
     )
     nz = [k for k, s in enumerate(res.solid_px) if s > 0]
-    sampled = measure_sampled(
-        arc.iter_layers,
-        n,
-        res.bbox,
-        res.hulls,
-        arc.pixel_pitch_um,
-        0.05,
-        128,
-        0.6,
-        cell_mm=job.design.cell_size_mm,
-        bands=(0.25, 0.5, 0.75),
-        solid_layers=(nz[0], nz[-1] + 1),
-    )
+    args = (arc.iter_layers, n, res.bbox, res.hulls, arc.pixel_pitch_um, 0.05, 128, 0.6)
+    kw = dict(cell_mm=job.design.cell_size_mm, bands=(0.25, 0.5, 0.75))
+    sampled = measure_sampled(*args, **kw, solid_layers=(nz[0], nz[-1] + 1))
     pitch = 50.0
     assert sampled.strut_um <= exact.strut_um + 1e-9  # a sample never exceeds the whole
     assert exact.strut_um - sampled.strut_um <= pitch
@@ -108,16 +98,8 @@ def test_sampled_feature_sizes_match_the_exact_transform(tmp_path):
     assert 0.9 * 300 <= sampled.strut_um <= 1.2 * 300
     # the bands on two forked processes (as inspect runs them): the same sizes
     pooled = measure_sampled(
-        arc.iter_layers,
-        n,
-        res.bbox,
-        res.hulls,
-        arc.pixel_pitch_um,
-        0.05,
-        128,
-        0.6,
-        cell_mm=job.design.cell_size_mm,
-        bands=(0.25, 0.5, 0.75),
+        *args,
+        **kw,
         solid_layers=(nz[0], nz[-1] + 1),
         mapper=lambda fn, bands: par.fork_map(fn, bands, 2),
     )
