@@ -11,7 +11,7 @@ def reuse_freed_memory() -> None:
     Every layer allocates a few dozen frame-sized temporaries; above glibc's mmap threshold
     each one is a fresh mapping whose pages fault in zeroed, every time. Raising the thresholds
     makes them reuse the same memory (measured: anti-aliased full-HD layers 38 → 24 ms to
-    render; a full-HD layer's read-back checks 7.6 → 5.4 ms). The working set stays what one
+    render; a full-HD layer's read-back checks 7.4–8.1 → 5.3–5.5 ms). The working set stays what one
     layer needs, but freed memory is kept, not returned: call it in worker processes and
     command-line runs only. Not glibc (macOS, musl, Windows): nothing happens.
     """

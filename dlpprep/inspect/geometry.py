@@ -43,8 +43,8 @@ def hull(solid: np.ndarray) -> tuple[float, np.ndarray]:
 
 
 def _outer_rows(x: np.ndarray) -> np.ndarray:
-    """Rows i whose x[i] is below every x above it or below every x below it (strictly; the
-    first and last row always)."""
+    """Rows i whose x[i] is smaller than every x of the rows before it, or smaller than every
+    x of the rows after it (strictly; the first and the last row always qualify)."""
     big = np.iinfo(np.int64).max
     above = np.minimum.accumulate(np.concatenate(([big], x[:-1].astype(np.int64))))
     below = np.minimum.accumulate(np.concatenate(([big], x[:0:-1].astype(np.int64))))[::-1]
