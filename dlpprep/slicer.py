@@ -775,7 +775,9 @@ def edge_coverage(
 
 
 def _pixel_area(f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: float) -> np.ndarray:
-    """Area fraction of a px × py pixel where ``f + fx·dx + fy·dy < 0`` (1-D float32 arrays)."""
+    """Area fraction of a px × py pixel where ``f + fx·dx + fy·dy < 0`` (1-D arrays, taken as
+    float32; float32 out)."""
+    f, fx, fy = (np.asarray(a, dtype=np.float32) for a in (f, fx, fy))
     ap = np.abs(fx) * np.float32(px)
     bp = np.abs(fy) * np.float32(py)
     sp = ap + bp
@@ -797,7 +799,7 @@ def _select(mask: np.ndarray, a, b: np.ndarray) -> np.ndarray:
     np.where's loop mispredicts (4.6 ns per element measured, against 0.75 ns here)."""
     k = mask.astype(np.int32)
     np.negative(k, out=k)  # all ones where mask
-    bi = b.view(np.int32)
+    bi = np.asarray(b, dtype=np.float32).view(np.int32)
     x = np.bitwise_xor(np.asarray(a, dtype=np.float32).view(np.int32), bi)
     x &= k
     x ^= bi
