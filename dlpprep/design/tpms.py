@@ -101,9 +101,6 @@ def separable_layer(
     """
     xs = np.asarray(xs, dtype=np.float64)
     ys = np.asarray(ys, dtype=np.float64)
-    if not derivatives:  # the values alone: no derivative vectors formed
-        rows, cols = _value_pieces(poly, n, a, b, c, xs, ys)
-        return SeparableLayer(np.stack(rows, axis=1).astype(dtype), np.stack(cols).astype(dtype))
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
     drows: list[np.ndarray] = []
@@ -111,69 +108,66 @@ def separable_layer(
     ones_r, ones_c = np.ones_like(ys), np.ones_like(xs)
     zeros_r, zeros_c = np.zeros_like(ys), np.zeros_like(xs)
     for coef, factors in poly.terms:
-        # each term: list of (row, col, drow, dcol) rank-1 pieces
+        # each term: list of (row, col, drow, dcol) rank-1 pieces (drow, dcol None unless
+        # derivatives are asked: the product rule below is most of their cost)
         pieces = [(coef * ones_r, ones_c, zeros_r, zeros_c)]
         for fn, m, axis in factors:
-            ka, kb = m * n * a[axis], m * n * b[axis]
-            u = ka * xs  # column part of the argument
-            v = kb * ys + m * n * c[axis]  # row part (constant phase folded in)
-            if kb == 0.0:  # a function of x alone (v is a constant phase): one column piece
-                w = u + m * n * c[axis]
-                f, df = (np.sin(w), ka * np.cos(w)) if fn == "sin" else (np.cos(w), -ka * np.sin(w))
-                split = [(ones_r, f, zeros_r, df)]
-            elif ka == 0.0:  # a function of y alone: one row piece
-                f, df = (np.sin(v), kb * np.cos(v)) if fn == "sin" else (np.cos(v), -kb * np.sin(v))
-                split = [(f, ones_c, df, zeros_c)]
-            else:
-                su, cu, sv, cv = np.sin(u), np.cos(u), np.sin(v), np.cos(v)
-                # sin(u+v) = sv·cu + cv·su ; cos(u+v) = cv·cu − sv·su     (row ⊗ col)
-                if fn == "sin":
-                    split = [(sv, cu, kb * cv, -ka * su), (cv, su, -kb * sv, ka * cu)]
-                else:
-                    split = [(cv, cu, -kb * sv, -ka * su), (-sv, su, -kb * cv, ka * cu)]
-            new = []
-            for r0, c0, dr0, dc0 in pieces:
-                for r1, c1, dr1, dc1 in split:
-                    new.append((r0 * r1, c0 * c1, dr0 * r1 + r0 * dr1, dc0 * c1 + c0 * dc1))
-            pieces = new
+            ka, kb, kc = m * n * a[axis], m * n * b[axis], m * n * c[axis]
+            factor = _factor_pieces(fn, ka, kb, kc, xs, ys, derivatives)
+            pieces = [_times(p, q, derivatives) for p in pieces for q in factor]
         for r, col, dr, dc in pieces:
             rows.append(r)
             cols.append(col)
             drows.append(dr)
             dcols.append(dc)
+    u_mat, v_mat = np.stack(rows, axis=1).astype(dtype), np.stack(cols).astype(dtype)
+    if not derivatives:
+        return SeparableLayer(u_mat, v_mat)
     return SeparableLayer(
-        np.stack(rows, axis=1).astype(dtype),
-        np.stack(cols, axis=0).astype(dtype),
+        u_mat,
+        v_mat,
         np.stack(drows, axis=1).astype(dtype),
         np.stack(dcols, axis=0).astype(dtype),
     )
 
 
-def _value_pieces(poly, n, a, b, c, xs, ys) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """The row and column vectors of :func:`separable_layer` without derivatives: the same
-    float64 operations on the values (so the same vectors), none on derivatives."""
-    rows: list[np.ndarray] = []
-    cols: list[np.ndarray] = []
-    ones_r, ones_c = np.ones_like(ys), np.ones_like(xs)
-    for coef, factors in poly.terms:
-        pieces = [(coef * ones_r, ones_c)]
-        for fn, m, axis in factors:
-            ka, kb = m * n * a[axis], m * n * b[axis]
-            u = ka * xs
-            v = kb * ys + m * n * c[axis]
-            trig = np.sin if fn == "sin" else np.cos
-            if kb == 0.0:
-                split = [(ones_r, trig(u + m * n * c[axis]))]
-            elif ka == 0.0:
-                split = [(trig(v), ones_c)]
-            else:
-                su, cu, sv, cv = np.sin(u), np.cos(u), np.sin(v), np.cos(v)
-                split = [(sv, cu), (cv, su)] if fn == "sin" else [(cv, cu), (-sv, su)]
-            pieces = [(r0 * r1, c0 * c1) for r0, c0 in pieces for r1, c1 in split]
-        for r, col in pieces:
-            rows.append(r)
-            cols.append(col)
-    return rows, cols
+def _factor_pieces(
+    fn: str, ka: float, kb: float, kc: float, xs: np.ndarray, ys: np.ndarray, derivatives: bool
+) -> list[tuple]:
+    """``fn(ka·x + kb·y + kc)`` (fn sin or cos) on the grid as rank-1 pieces (row over ys,
+    col over xs, their derivatives in y and x, None unless asked)."""
+    u = ka * xs  # column part of the argument
+    v = kb * ys + kc  # row part (constant phase folded in)
+    if kb == 0.0:  # a function of x alone (v is a constant phase): one column piece
+        w = u + kc
+        d = (np.zeros_like(ys), _dtrig(fn, ka, w)) if derivatives else (None, None)
+        return [(np.ones_like(ys), np.sin(w) if fn == "sin" else np.cos(w), *d)]
+    if ka == 0.0:  # a function of y alone: one row piece
+        d = (_dtrig(fn, kb, v), np.zeros_like(xs)) if derivatives else (None, None)
+        return [(np.sin(v) if fn == "sin" else np.cos(v), np.ones_like(xs), *d)]
+    su, cu, sv, cv = np.sin(u), np.cos(u), np.sin(v), np.cos(v)
+    # sin(u+v) = sv·cu + cv·su ; cos(u+v) = cv·cu − sv·su     (row ⊗ col)
+    if fn == "sin":
+        vals = [(sv, cu), (cv, su)]
+        ders = [(kb * cv, -ka * su), (-kb * sv, ka * cu)] if derivatives else None
+    else:
+        vals = [(cv, cu), (-sv, su)]
+        ders = [(-kb * sv, -ka * su), (-kb * cv, ka * cu)] if derivatives else None
+    return [(*vv, *(ders[i] if ders else (None, None))) for i, vv in enumerate(vals)]
+
+
+def _dtrig(fn: str, k: float, w: np.ndarray) -> np.ndarray:
+    """d/dt of sin or cos(w) where w changes by k per unit t."""
+    return k * np.cos(w) if fn == "sin" else -k * np.sin(w)
+
+
+def _times(p: tuple, q: tuple, derivatives: bool) -> tuple:
+    """The rank-1 piece p·q (row ⊗ col), with its derivatives by the product rule if asked."""
+    r0, c0, dr0, dc0 = p
+    r1, c1, dr1, dc1 = q
+    if not derivatives:
+        return r0 * r1, c0 * c1, None, None
+    return r0 * r1, c0 * c1, dr0 * r1 + r0 * dr1, dc0 * c1 + c0 * dc1
 
 
 def term(coef: float, *factors: Factor) -> Term:
