@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 _RENDER = """
 import resource, sys
 from pathlib import Path
-from dlpprep.build import make_slicer, resolve
+from dlpprep.build import resolve
 from dlpprep.memory import reuse_freed_memory
 from dlpprep.export.png import encode_gray
 from dlpprep.job import parse_job
@@ -30,7 +30,7 @@ job = {"name": "m", "printer": "generic-dlp-1080p", "object": {"box": {"size_mm"
 spec, base = parse_job(job, Path("."))
 j = resolve(spec, base, Path("unused.zip"))
 reuse_freed_memory()
-s = make_slicer(j.setup)
+s = j.setup.slicer()
 r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 for k in range(0, j.layer_count, 4):
     encode_gray(s.layer(k))

@@ -29,7 +29,7 @@ from dlpprep.job import JobSpec
 from dlpprep.limits import MIN_FEATURE_PX
 from dlpprep.masks import grey_total
 from dlpprep.memory import reuse_freed_memory
-from dlpprep.plate import PlateSetup, PlateSlicer, plate_setup
+from dlpprep.plate import PlateSetup, plate_setup
 from dlpprep.profiles import PrinterProfile, ResinProfile, load_printer, load_resin
 from dlpprep.safety import (
     OutputError,
@@ -173,11 +173,6 @@ class RenderedLayer:
 
 def _thumb_step(printer: PrinterProfile, max_side: int = 400) -> int:
     return max(1, math.ceil(max(printer.resolution) / max_side))
-
-
-def make_slicer(setup: PlateSetup) -> Slicer | PlateSlicer:
-    """The renderer of a job's layers (:meth:`PlateSetup.slicer`)."""
-    return setup.slicer()
 
 
 def _init_worker(setup: PlateSetup, step: int, check: bool = False, parts: Any = None) -> None:

@@ -183,16 +183,9 @@ class Slicer:
     def lattice_value(self, z: float, xs: np.ndarray, ys: np.ndarray, derivatives: bool = False):
         """``g − C`` (network) or ``|g| − t`` (sheet) of the design on the grid, negative in the
         solid (and its x/y derivatives, per mm); C varies in space for a graded design."""
-        s = self.setup
-        d = s.design
-        assert d is not None
-        a, b, c = self.lattice_affine(z)
-        sep = separable_layer(
-            d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=derivatives
-        )
+        sep, level = self._lattice_factors(z, xs, ys, derivatives)
         g = sep.value()
-        level = np.float32(d.level_constant) if s.grade is None else self._graded_level(z, xs, ys)
-        sheet = d.field_form == "sheet"  # |g| − t: a wall around the zero surface
+        sheet = self.setup.design.field_form == "sheet"  # |g| − t: a wall around the zero surface
         if sheet:
             sign = np.sign(g) if derivatives else None
             np.abs(g, out=g)
@@ -385,7 +378,7 @@ class Slicer:
         xs, px, py = self.xs, self.px, self.py
         w = len(xs)
         r0, r1, c0, c1 = region
-        sep, level = self._lattice_factors(z)
+        sep, level = self._lattice_factors(z, self.xs, self.ys, derivatives=True)
         sheet = self.setup.design.field_form == "sheet"  # |g| − t: a wall around the zero surface
         v, dv = np.ascontiguousarray(sep.v[:, c0:c1]), np.ascontiguousarray(sep.dv[:, c0:c1])
         wr = c1 - c0
@@ -444,15 +437,15 @@ class Slicer:
         band_area = _crossed_area(out, found, band, px, py)
         return band_g, band_area, (band_gx, band_gy)
 
-    def _lattice_factors(self, z: float):
-        """(separable lattice field with its derivatives on the window, level: a number or an
-        (H, W) array for a grade) at height z."""
+    def _lattice_factors(self, z: float, xs: np.ndarray, ys: np.ndarray, derivatives: bool = False):
+        """(separable lattice field on the grid xs × ys, with its derivative factors if asked;
+        its level: a number, or an array that broadcasts to (len(ys), len(xs)) for a grade) at
+        height z."""
         s, d = self.setup, self.setup.design
         assert d is not None
         a, b, c = self.lattice_affine(z)
-        xs, ys = self.xs, self.ys
         sep = separable_layer(
-            d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=True
+            d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys, derivatives=derivatives
         )
         if s.grade is None:
             return sep, np.float32(d.level_constant)
@@ -516,10 +509,7 @@ class Slicer:
             out[...] = 0
             return 0
         r0, r1, c0, c1 = rect
-        out[:r0] = 0
-        out[r1:] = 0
-        out[r0:r1, :c0] = 0
-        out[r0:r1, c1:] = 0
+        _zero_outside(out, rect)
         view = out[r0:r1, c0:c1]
         if self.setup.design is None:
             view[...] = 255
@@ -543,11 +533,8 @@ class Slicer:
     def _lattice_solid_into(self, z: float, xs: np.ndarray, ys: np.ndarray, out: np.ndarray) -> int:
         """``out`` (uint8 view) = 255 where the lattice is solid, by row tiles of ~512 KB;
         returns the number of solid pixels."""
-        d = self.setup.design
-        a, b, c = self.lattice_affine(z)
-        sep = separable_layer(d.poly, d.period_coefficient_per_mm, a, b, c, xs, ys)
-        level = np.float32(d.level_constant)
-        sheet = d.field_form == "sheet"
+        sep, level = self._lattice_factors(z, xs, ys)  # (no grade: binary_into checked)
+        sheet = self.setup.design.field_form == "sheet"
         step = max(1, TILE_BYTES // (4 * max(1, len(xs))))
         buf = np.empty((min(step, len(ys)), len(xs)), dtype=np.float32)
         solid = 0
