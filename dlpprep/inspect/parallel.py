@@ -26,21 +26,44 @@ from dlpprep.memory import reuse_freed_memory
 from dlpprep.safety import signals_blocked, worker_signals
 
 CHUNK_LAYERS = 24  # one extra decode per chunk: ~4 % more work for far fewer hand-offs
-_READER: tuple | None = None
+_TASK: Callable | None = None  # fork_imap's function, inherited by its forked workers
 
 
-def _init(archive: Archive, threshold: int, min_support_px: int, parts) -> None:
-    """A reader process: SIGINT ignored (the parent decides), SIGTERM ends it quietly."""
-    global _READER
+def _init_task() -> None:
+    """A worker's start: SIGINT ignored (the parent decides), SIGTERM ends it quietly;
+    freed layer buffers kept for reuse."""
     worker_signals()
     reuse_freed_memory()
-    _READER = (archive, threshold, min_support_px, parts)
 
 
-def _chunk(bounds: tuple[int, int]) -> list[LayerStats]:
-    assert _READER is not None
-    archive, threshold, min_support_px, parts = _READER
-    return list(_stats_of(archive, bounds[0], bounds[1], threshold, min_support_px, parts))
+def _call_task(item):
+    assert _TASK is not None
+    return _TASK(item)
+
+
+def fork_imap(fn: Callable, items: list, jobs: int | None = None) -> Iterator:
+    """``fn(x)`` for each of ``items``, in order, as each is done, on up to ``jobs`` forked
+    processes (default: cores). ``fn`` need not pickle (a closure over an open archive): the
+    workers inherit it when they fork; only the items and results cross. In turn where fork is
+    missing or one process would do. Closing the iterator (done, error, signal) ends them."""
+    global _TASK
+    jobs = min(jobs or os.cpu_count() or 1, len(items))
+    if jobs <= 1 or "fork" not in mp.get_all_start_methods():
+        yield from (fn(x) for x in items)
+        return
+    _TASK = fn  # read by the workers, which fork below
+    try:
+        with contextlib.ExitStack() as stack:
+            with signals_blocked():  # workers start with signals held, then set their own
+                pool = stack.enter_context(mp.get_context("fork").Pool(jobs, _init_task))
+            yield from pool.imap(_call_task, items)
+    finally:
+        _TASK = None
+
+
+def fork_map(fn: Callable, items: list, jobs: int | None = None) -> list:
+    """:func:`fork_imap`, all results at once."""
+    return list(fork_imap(fn, items, jobs))
 
 
 def _stats_of(
@@ -76,50 +99,15 @@ def archive_layer_stats(
                 progress(len(out))
         return out
     chunks = [(a, min(n, a + CHUNK_LAYERS)) for a in range(0, n, CHUNK_LAYERS)]
-    ctx = mp.get_context("fork")
-    with contextlib.ExitStack() as stack:  # leaving it (done, error, signal) ends the readers
-        with signals_blocked():  # readers start with signals held, then set their own
-            pool = stack.enter_context(
-                ctx.Pool(
-                    jobs, initializer=_init, initargs=(archive, threshold, min_support_px, parts)
-                )
-            )
-        for part in pool.imap(_chunk, chunks):
-            out += part
-            if progress:
-                progress(len(out))
+
+    def chunk(bounds: tuple[int, int]) -> list[LayerStats]:
+        return list(_stats_of(archive, *bounds, threshold, min_support_px, parts))
+
+    for part in fork_imap(chunk, chunks, jobs):
+        out += part
+        if progress:
+            progress(len(out))
     return out
-
-
-_TASK: Callable | None = None  # fork_map's function, inherited by its forked workers
-
-
-def _init_task() -> None:
-    worker_signals()
-    reuse_freed_memory()
-
-
-def _call_task(item):
-    assert _TASK is not None
-    return _TASK(item)
-
-
-def fork_map(fn: Callable, items: list, jobs: int | None = None) -> list:
-    """``[fn(x) for x in items]`` on up to ``jobs`` forked processes (default: cores), in
-    order. ``fn`` need not pickle (a closure over an open archive): the workers inherit it;
-    only the items and results cross. In turn where fork is missing or one process would do."""
-    global _TASK
-    jobs = min(jobs or os.cpu_count() or 1, len(items))
-    if jobs <= 1 or "fork" not in mp.get_all_start_methods():
-        return [fn(x) for x in items]
-    _TASK = fn
-    try:
-        with contextlib.ExitStack() as stack:  # leaving it (done, error, signal) ends them
-            with signals_blocked():
-                pool = stack.enter_context(mp.get_context("fork").Pool(jobs, _init_task))
-            return pool.map(_call_task, items, chunksize=1)
-    finally:
-        _TASK = None
 
 
 def analyse_layers(
