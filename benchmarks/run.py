@@ -52,25 +52,32 @@ def write_job(folder: Path, job: dict, name: str) -> Path:
     return path
 
 
-def run_build(job_path: Path, out: Path, *args: str) -> dict:
-    """`dlpprep build` in a fresh process; wall time and peak RSS of it and its workers."""
+def timed_cli(*args: str) -> dict:
+    """`dlpprep ARGS` in a fresh process: wall time (s) and peak RSS (MB) of it and its
+    workers; an error if it fails."""
     code = (
         "import resource, subprocess, sys, time, json;"
         "t=time.perf_counter();"
-        f"r=subprocess.run([sys.executable,'-m','dlpprep','build',{str(job_path)!r},'-o',"
-        f"{str(out)!r},'-q',*{list(args)!r}],capture_output=True,text=True);"
+        f"r=subprocess.run([sys.executable,'-m','dlpprep',*{list(args)!r}],"
+        "capture_output=True,text=True);"
         "dt=time.perf_counter()-t;"
         "ru=resource.getrusage(resource.RUSAGE_CHILDREN);"
         "print(json.dumps({'rc':r.returncode,'s':dt,'maxrss_mb':ru.ru_maxrss/1024,"
         "'stderr':r.stderr[-2000:]}))"
     )
-    res = json.loads(
-        subprocess.run(
-            [sys.executable, "-c", code], capture_output=True, text=True, check=True
-        ).stdout
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
     )
+    res = json.loads(done.stdout)
     if res["rc"] != 0:
         raise RuntimeError(res["stderr"])
+    return res
+
+
+def run_build(job_path: Path, out: Path, *args: str) -> dict:
+    """`dlpprep build` in a fresh process (:func:`timed_cli`), with its layers per second."""
+    res = timed_cli("build", str(job_path), "-o", str(out), "-q", *args)
     with zipfile.ZipFile(out) as zf:
         res["layers"] = sum(1 for n in zf.namelist() if n[:-4].isdigit())
     res["layers_per_s"] = res["layers"] / res["s"]
@@ -369,25 +376,9 @@ def decode_floor(path: Path, procs: int = 2) -> float:
 def run_inspect(path: Path, repeat: int = 3) -> dict:
     """`dlpprep inspect --json` in a fresh process, ``repeat`` times: the fastest run's wall
     time and peak RSS (of it and its workers), and every run's time."""
-    runs = [_inspect_once(path) for _ in range(repeat)]
+    runs = [timed_cli("inspect", str(path), "--json", "-q") for _ in range(repeat)]
     best = min(runs, key=lambda r: r["s"])
     return dict(best, runs_s=[r["s"] for r in runs])
-
-
-def _inspect_once(path: Path) -> dict:
-    """One `dlpprep inspect --json` in a fresh process: wall time, peak RSS with workers."""
-    code = (
-        "import resource, subprocess, sys, time, json;"
-        "t=time.perf_counter();"
-        f"r=subprocess.run([sys.executable,'-m','dlpprep','inspect',{str(path)!r},'--json','-q'],"
-        "capture_output=True,text=True);"
-        "dt=time.perf_counter()-t;"
-        "ru=resource.getrusage(resource.RUSAGE_CHILDREN);"
-        "print(json.dumps({'rc':r.returncode,'s':dt,'maxrss_mb':ru.ru_maxrss/1024}))"
-    )
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
-    return json.loads(done.stdout)
 
 
 def check_rows(
