@@ -763,31 +763,41 @@ def edge_coverage(
 
 def _pixel_area(f: np.ndarray, fx: np.ndarray, fy: np.ndarray, px: float, py: float) -> np.ndarray:
     """Area fraction of a px × py pixel where ``f + fx·dx + fy·dy < 0`` (1-D arrays, taken as
-    float32; float32 out)."""
+    float32; float32 out): :func:`_half_span_area` of the field's half changes across it."""
     f, fx, fy = (np.asarray(a, dtype=np.float32) for a in (f, fx, fy))
-    ap = np.abs(fx) * np.float32(px)
-    bp = np.abs(fy) * np.float32(py)
-    sp = ap + bp
-    hi_, lo_ = np.maximum(ap, bp), np.minimum(ap, bp)
-    s = sp * np.float32(0.5) - f  # how far the solid half-plane reaches in, 0..span
-    eps = np.float32(1e-12)
-    two_ab = np.maximum(np.float32(2.0) * hi_ * lo_, eps)
-    corner = s * s / two_ab
-    middle = (s - lo_ * np.float32(0.5)) / np.maximum(hi_, eps)
-    far = np.float32(1.0) - (sp - s) ** 2 / two_ab
-    area = _select(s < lo_, corner, _select(s < hi_, middle, far))
-    area = _select(s <= 0, np.float32(0.0), _select(s >= sp, np.float32(1.0), area))
+    hx = np.abs(fx)
+    hx *= np.float32(0.5 * px)
+    hy = np.abs(fy)
+    hy *= np.float32(0.5 * py)
+    return _half_span_area(f, hx, hy)
+
+
+def _half_span_area(f: np.ndarray, hx: np.ndarray, hy: np.ndarray) -> np.ndarray:
+    """Area fraction of a pixel on the solid side (< 0) of the line ``f + hx·u + hy·v = 0``,
+    u, v ∈ [−1, 1] across it: f the field at the centre, hx, hy ≥ 0 half its change across
+    the pixel in x and y (|∂f/∂x|·px/2, |∂f/∂y|·py/2); float32 arrays in and out.
+
+    Exact for the line. With lo ≤ hi the two half changes and t = lo + hi − |f| (clamped to
+    ≥ 0) how far the thinner side reaches in from its corner, that side's area is the corner's
+    triangle min(t, 2·lo)²/(8·lo·hi) plus the strip beyond it, max(t − 2·lo, 0)/(2·hi): one
+    formula, no branch per pixel, exactly 0 where the line misses the pixel. The solid side is
+    the thinner one where f ≥ 0, the thicker (1 − area) where f < 0. Rounding: ~1e-7."""
+    eps = np.float32(1e-30)
+    lo, hi = np.minimum(hx, hy), np.maximum(hx, hy)
+    t = lo + hi
+    t -= np.abs(f)
+    np.maximum(t, 0, out=t)
+    two_lo, two_hi = lo + lo, np.maximum(hi + hi, eps)
+    area = t - two_lo
+    np.maximum(area, 0, out=area)
+    area /= two_hi
+    corner = np.minimum(t, two_lo)
+    corner *= corner
+    den = lo * two_hi
+    den *= np.float32(4.0)
+    corner /= np.maximum(den, eps, out=den)
+    area += corner  # the thinner side's area, 0 … ½
+    np.subtract(np.float32(0.5), area, out=area)
+    np.copysign(area, f + np.float32(0.0), out=area)  # + 0: a −0 centre counts as f ≥ 0
+    np.subtract(np.float32(0.5), area, out=area)
     return np.clip(area, 0.0, 1.0, out=area)
-
-
-def _select(mask: np.ndarray, a, b: np.ndarray) -> np.ndarray:
-    """``np.where(mask, a, b)`` for float32 ``b`` and float32 ``a`` (array or scalar), bit for
-    bit, by integer masks: no branch per element. On the scattered masks of edge pixels
-    np.where's loop mispredicts (4.6 ns per element measured, against 0.75 ns here)."""
-    k = mask.astype(np.int32)
-    np.negative(k, out=k)  # all ones where mask
-    bi = np.asarray(b, dtype=np.float32).view(np.int32)
-    x = np.bitwise_xor(np.asarray(a, dtype=np.float32).view(np.int32), bi)
-    x &= k
-    x ^= bi
-    return x.view(np.float32)

@@ -188,23 +188,22 @@ def test_pixel_area_is_the_clipped_square(f, fx, fy, pitch):
     assert got[0] == pytest.approx(_clipped_square_area(*f32, px, py), abs=2e-4)
 
 
-_F32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
-
-
 @settings(max_examples=200, deadline=None)
 @given(
-    b=st.lists(_F32, min_size=1, max_size=64),
-    data=st.data(),
+    h=st.lists(st.floats(0, 10, width=32), min_size=2, max_size=2),
+    beyond=st.floats(1.0, 4.0),
+    sign=st.sampled_from([-1.0, 1.0]),
 )
-def test_select_is_np_where_bit_for_bit(b, data):
-    """slicer._select is np.where to the bit (NaN payloads, −0, infinities), array or scalar."""
-    b = np.array(b, np.float32)
-    mask = np.array(data.draw(st.lists(st.booleans(), min_size=b.size, max_size=b.size)))
-    a = np.array(data.draw(st.lists(_F32, min_size=b.size, max_size=b.size)), np.float32)
-    for first in (a, np.float32(data.draw(_F32))):
-        got = slicer_mod._select(mask, first, b)
-        assert got.dtype == np.float32
-        assert np.array_equal(got.view(np.int32), np.where(mask, first, b).view(np.int32))
+def test_half_span_area_outside_the_line_reach_is_0_or_1(h, beyond, sign):
+    """A centre beyond the half changes' sum (past float32 rounding) from the line: the pixel
+    is all solid (f < 0) or all void, exactly; an exact 0 (either sign) with no slope is void,
+    as f < 0 is."""
+    hx, hy = (np.array([v], np.float32) for v in h)
+    f = np.array([sign * (beyond * (h[0] + h[1]) * (1 + 1e-5) + 1e-6)], np.float32)
+    got = slicer_mod._half_span_area(f, hx, hy)
+    assert got[0] == (1.0 if sign < 0 else 0.0)
+    z = np.zeros(2, np.float32)
+    assert slicer_mod._half_span_area(np.array([0.0, -0.0], np.float32), z, z).tolist() == [0, 0]
 
 
 @pytest.mark.parametrize(
