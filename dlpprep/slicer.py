@@ -297,9 +297,10 @@ class Slicer:
         both = np.flatnonzero(cross_o & cross_g)
         if both.size:  # a strut meets the wall inside the pixel: intersect the two tangent
             # half-planes on an 8×8 sub-grid of the pixel (cheap: only these pixels, linear)
-            o = (sdf.ravel()[both], gx_o.ravel()[both], gy_o.ravel()[both])
-            lat = (g.ravel()[both], gx.ravel()[both], gy.ravel()[both])
-            out.ravel()[both] = _two_planes(*o, *lat, px, py)
+            hpx, hpy = np.float32(0.5 * px), np.float32(0.5 * py)
+            o = (sdf.ravel()[both], gx_o.ravel()[both] * hpx, gy_o.ravel()[both] * hpy)
+            lat = (g.ravel()[both], gx.ravel()[both] * hpx, gy.ravel()[both] * hpy)
+            out.ravel()[both] = _two_planes(*o, *lat)
         return out
 
     def _gradient_u8(self, z: float, skin: np.ndarray | None = None) -> np.ndarray:
@@ -333,7 +334,7 @@ class Slicer:
         # one pixel out); everything else is cut to 0 by the object
         r0, r1 = max(0, int(region[0]) - 1), min(hw[0], int(region[1]) + 1)
         c0, c1 = max(0, int(region[2]) - 1), min(hw[1], int(region[3]) + 1)
-        band_g, band_area, band_grad = self._lattice_tiles_u8(z, out, (r0, r1, c0, c1), band)
+        band_g, band_area, band_half = self._lattice_tiles_u8(z, out, (r0, r1, c0, c1), band)
         if skin is not None:
             out[skin] = 255
         if inside is not None:
@@ -349,19 +350,21 @@ class Slicer:
             lat[sk], in_cand = 1.0, in_cand & ~sk
         keep = lat > 0
         idx, lattice_cov, in_cand = band[keep], lat[keep], in_cand[keep]
-        g_b, gx_b, gy_b = band_g[keep], band_grad[0][keep], band_grad[1][keep]
+        g_b, hx_b, hy_b = band_g[keep], band_half[0][keep], band_half[1][keep]
         i, j = np.divmod(idx, hw[1])
         sdf_p, ox, oy = _object_edge(shape, pl, z, xs[j], ys[i], px, py)
-        half = np.abs(ox) * np.float32(0.5 * px) + np.abs(oy) * np.float32(0.5 * py)
-        crossed = np.abs(sdf_p) < half
+        ox *= np.float32(0.5 * px)  # the wall's half changes across the pixel
+        oy *= np.float32(0.5 * py)
+        ax, ay = np.abs(ox), np.abs(oy)
+        crossed = np.abs(sdf_p) < ax + ay
         cov_o = (sdf_p < 0).astype(np.float32)
-        cov_o[crossed] = _pixel_area(sdf_p[crossed], ox[crossed], oy[crossed], px, py)
+        cov_o[crossed] = _half_span_area(sdf_p[crossed], ax[crossed], ay[crossed])
         out.ravel()[idx] = _to_u8(lattice_cov * cov_o)
         sel = crossed & in_cand
         both = idx[sel]
         if both.size:  # as in _coverage_gradient: the two tangent half-planes on a sub-grid
             out.ravel()[both] = _to_u8(
-                _two_planes(sdf_p[sel], ox[sel], oy[sel], g_b[sel], gx_b[sel], gy_b[sel], px, py)
+                _two_planes(sdf_p[sel], ox[sel], oy[sel], g_b[sel], hx_b[sel], hy_b[sel])
             )
         return out
 
@@ -369,73 +372,69 @@ class Slicer:
         """Write the lattice's anti-aliased 8-bit coverage into ``out`` on ``region`` (r0, r1,
         c0, c1 of the window), by row tiles; return, at the window's flat indices ``band``
         (sorted, inside the region), the field, the area where an edge crosses (NaN where
-        none does) and the field's x/y derivatives.
+        none does) and the field's signed half changes across the pixel in x and y
+        (∂g/∂x·px/2, ∂g/∂y·py/2).
 
-        Per tile (~256 KB of float32, in cache): g, ∂g/∂x and ∂g/∂y as three small matrix
-        products, 0/255 from g's sign, and the pixels the tangent line crosses (``|g|`` under
-        half g's change across the pixel) gathered for the area formula, which runs once
-        per layer on all of them. Only the 8-bit output is window-sized."""
-        xs, px, py = self.xs, self.px, self.py
-        w = len(xs)
+        Per tile (~256 KB of float32, in cache): g and its two half changes as three small
+        matrix products (the level folded into g's as one more rank-1 piece, the half pixel
+        into the derivative factors), 0/255 from g's sign, and the pixels the tangent line
+        crosses (|g| under the sum of the half changes' sizes) gathered for the area formula,
+        which runs once per layer on all of them. Only the 8-bit output is window-sized."""
+        w = len(self.xs)
         r0, r1, c0, c1 = region
+        wr = c1 - c0
         sep, level = self._lattice_factors(z, self.xs, self.ys, derivatives=True)
         sheet = self.setup.design.field_form == "sheet"  # |g| − t: a wall around the zero surface
-        v, dv = np.ascontiguousarray(sep.v[:, c0:c1]), np.ascontiguousarray(sep.dv[:, c0:c1])
-        wr = c1 - c0
+        v = sep.v[:, c0:c1]
+        hx_v = np.ascontiguousarray(sep.dv[:, c0:c1]) * np.float32(0.5 * self.px)
+        hy_u = sep.du * np.float32(0.5 * self.py)
+        u_g, v_g, level_left = sep.u, np.ascontiguousarray(v), level
+        if not sheet and np.ndim(level) == 0:  # g − level = [u, 1]·[v; −level]
+            u_g = np.concatenate((sep.u, np.ones((len(sep.u), 1), np.float32)), axis=1)
+            v_g = np.concatenate((v, np.full((1, wr), -level, np.float32)))
+            level_left = None
         step = max(1, AA_TILE_BYTES // (4 * max(1, wr)))
         buf = np.empty((min(step, max(1, r1 - r0)), wr), dtype=np.float32)
-        ag, gx, gy = (np.empty_like(buf) for _ in range(3))
-        raw = np.empty_like(buf) if sheet else None
-        hb, hxb, hit_b = np.empty_like(buf), np.empty_like(buf), np.empty(buf.shape, dtype=bool)
-        hpx, hpy = np.float32(0.5 * px), np.float32(0.5 * py)
+        ag, hx, hy, hb = (np.empty_like(buf) for _ in range(4))
+        hit_b = np.empty(buf.shape, dtype=bool)
         # band pixels by tile: band is sorted by flat index, so each tile's are one run
         tile_starts = np.arange(r0, r1, step)
         cuts = np.searchsorted(band, np.append(tile_starts, r1) * w)
         bi, bj = np.divmod(band, w)
-        band_g, band_gx, band_gy = (np.zeros(band.size, dtype=np.float32) for _ in range(3))
-        found: list[tuple[np.ndarray, ...]] = []  # per tile: window flat index, g, gx, gy
+        band_g, band_hx, band_hy = (np.zeros(band.size, dtype=np.float32) for _ in range(3))
+        found = _Crossings(max(1024, (r1 - r0) * wr // 16))
         for t, r in enumerate(tile_starts):
             n = min(r + step, r1) - r
-            g, a_t, gx_t, gy_t = buf[:n], ag[:n], gx[:n], gy[:n]
-            u = sep.u[r : r + n]
-            np.matmul(u, v, out=g)
-            np.matmul(u, dv, out=gx_t)
-            np.matmul(sep.du[r : r + n], v, out=gy_t)
-            if sheet:  # |g|: its derivatives take g's sign
-                np.copyto(raw[:n], g)
+            g, a_t, hx_t, hy_t, h = buf[:n], ag[:n], hx[:n], hy[:n], hb[:n]
+            np.matmul(u_g[r : r + n], v_g, out=g)
+            np.matmul(sep.u[r : r + n], hx_v, out=hx_t)
+            np.matmul(hy_u[r : r + n], v, out=hy_t)
+            ba, bb = cuts[t], cuts[t + 1]
+            loc = (bi[ba:bb] - r) * wr + (bj[ba:bb] - c0)  # band's flat indices in the tile
+            if sheet:  # |g|: its derivatives take g's sign (only the band's keep their sign)
+                sign = np.sign(g.ravel()[loc])
                 np.abs(g, out=g)
-                sign = np.sign(raw[:n])
-                gx_t *= sign
-                gy_t *= sign
-            g -= level if np.ndim(level) == 0 else level[r : r + n, c0:c1]
+            if level_left is not None:
+                g -= level_left if np.ndim(level_left) == 0 else level_left[r : r + n, c0:c1]
             dst = out[r : r + n, c0:c1]
             np.less(g, 0, out=dst.view(np.bool_))
             dst *= np.uint8(255)
-            # the tangent line crosses the pixel where |g| < half g's change across it,
-            # h = |∂g/∂y|·py/2 + |∂g/∂x|·px/2, tested on the whole tile while it is in
-            # cache (~1 pixel in 20 is hit; gathering candidates first was 1.7× slower)
-            h, h_x = hb[:n], hxb[:n]
-            np.abs(gy_t, out=h)
-            h *= hpy
-            np.abs(gx_t, out=h_x)
-            h_x *= hpx
-            h += h_x
+            band_g[ba:bb] = g.ravel()[loc]
+            band_hx[ba:bb] = hx_t.ravel()[loc]
+            band_hy[ba:bb] = hy_t.ravel()[loc]
+            if sheet:
+                band_hx[ba:bb] *= sign
+                band_hy[ba:bb] *= sign
+            # the tangent line crosses the pixel where |g| < |hx| + |hy|, tested on the whole
+            # tile while it is in cache (~1 pixel in 20 is hit)
+            np.abs(hx_t, out=hx_t)
+            np.abs(hy_t, out=hy_t)
+            np.add(hx_t, hy_t, out=h)
             np.abs(g, out=a_t)
             hit = np.flatnonzero(np.less(a_t, h, out=hit_b[:n]))
-            if wr == w:  # the tile is whole rows of the window
-                at = hit + r * w
-            else:
-                ci, cj = np.divmod(hit, wr)
-                at = (ci + r) * w + (cj + c0)
-            found.append((at, g.ravel()[hit], gx_t.ravel()[hit], gy_t.ravel()[hit]))
-            ba, bb = cuts[t], cuts[t + 1]
-            if ba < bb:
-                loc = (bi[ba:bb] - r) * wr + (bj[ba:bb] - c0)  # their flat indices in the tile
-                band_g[ba:bb] = g.ravel()[loc]
-                band_gx[ba:bb] = gx_t.ravel()[loc]
-                band_gy[ba:bb] = gy_t.ravel()[loc]
-        band_area = _crossed_area(out, found, band, px, py)
-        return band_g, band_area, (band_gx, band_gy)
+            found.add(hit, r * w if wr == w else (r, w, wr, c0), g, hx_t, hy_t)
+        band_area = _crossed_area(out, found, band)
+        return band_g, band_area, (band_hx, band_hy)
 
     def _lattice_factors(self, z: float, xs: np.ndarray, ys: np.ndarray, derivatives: bool = False):
         """(separable lattice field on the grid xs × ys, with its derivative factors if asked;
@@ -562,18 +561,48 @@ def _to_u8(cov: np.ndarray) -> np.ndarray:
     return np.rint(np.asarray(cov, dtype=np.float32) * 255.0).astype(np.uint8)
 
 
-def _crossed_area(out: np.ndarray, found: list, band: np.ndarray, px: float, py: float):
-    """The lattice's pixel areas where its tangent line crosses (``found``: per tile, window
-    flat indices, g, ∂g/∂x, ∂g/∂y) written into ``out`` as 8 bits; returned at the flat
-    indices ``band``, NaN where no edge crosses."""
+class _Crossings:
+    """The crossed pixels of a layer's tiles, gathered into buffers that grow by doubling:
+    window flat index, g and the half changes' sizes |hx|, |hy| (no per-tile lists to join)."""
+
+    def __init__(self, capacity: int):
+        self.n = 0
+        self.at = np.empty(capacity, dtype=np.int64)
+        self.vals = np.empty((3, capacity), dtype=np.float32)
+
+    def add(self, hit: np.ndarray, offset, g: np.ndarray, hx: np.ndarray, hy: np.ndarray):
+        """Append the tile's pixels ``hit`` (flat in the tile); ``offset`` turns them into
+        window flat indices: the tile's first index (whole rows) or (row, w, tile width, c0)."""
+        m, a = hit.size, self.n
+        if a + m > self.at.size:
+            cap = max(2 * self.at.size, a + m)
+            self.at = np.concatenate((self.at[:a], np.empty(cap - a, dtype=np.int64)))
+            grown = np.empty((3, cap), dtype=np.float32)
+            grown[:, :a] = self.vals[:, :a]
+            self.vals = grown
+        if isinstance(offset, tuple):
+            r, w, wr, c0 = offset
+            ci, cj = np.divmod(hit, wr)
+            self.at[a : a + m] = (ci + r) * w + (cj + c0)
+        else:
+            np.add(hit, offset, out=self.at[a : a + m])
+        v = self.vals[:, a : a + m]
+        v[0], v[1], v[2] = g.ravel()[hit], hx.ravel()[hit], hy.ravel()[hit]
+        self.n = a + m
+
+
+def _crossed_area(out: np.ndarray, found: _Crossings, band: np.ndarray) -> np.ndarray:
+    """The lattice's pixel areas where its tangent line crosses (``found``) written into
+    ``out`` as 8 bits; returned at the flat indices ``band``, NaN where no edge crosses."""
     band_area = np.full(band.size, np.nan, dtype=np.float32)
-    if not found:
+    n = found.n
+    if n == 0:
         return band_area
-    cand, gc, gxc, gyc = (np.concatenate(f) for f in zip(*found, strict=True))
-    area = _pixel_area(gc, gxc, gyc, px, py)
+    cand = found.at[:n]
+    area = _half_span_area(*found.vals[:, :n])
     out.ravel()[cand] = _to_u8(area)
-    if cand.size and band.size:  # the lattice's own coverage where the band has an edge
-        pos = np.minimum(np.searchsorted(cand, band), cand.size - 1)
+    if band.size:  # the lattice's own coverage where the band has an edge
+        pos = np.minimum(np.searchsorted(cand, band), n - 1)
         in_cand = cand[pos] == band
         band_area[in_cand] = area[pos[in_cand]]
     return band_area
@@ -598,13 +627,13 @@ def _object_edge(shape, pl, z, x, y, px, py):
     return sdf_p, ox, oy
 
 
-def _two_planes(sdf_b, ox_b, oy_b, gb, gx_b, gy_b, px: float, py: float) -> np.ndarray:
-    """Coverage of the intersection of two tangent half-planes on an 8×8 pixel sub-grid."""
-    off = ((np.arange(8) + 0.5) / 8 - 0.5).astype(np.float32)
-    sx = np.tile(off, 8)[None, :] * np.float32(px)
-    sy = np.repeat(off, 8)[None, :] * np.float32(py)
-    ia = (sdf_b[:, None] + ox_b[:, None] * sx + oy_b[:, None] * sy) < 0
-    ib = (gb[:, None] + gx_b[:, None] * sx + gy_b[:, None] * sy) < 0
+def _two_planes(f_a, hx_a, hy_a, f_b, hx_b, hy_b) -> np.ndarray:
+    """Coverage of the intersection of two tangent half-planes on an 8×8 pixel sub-grid: each
+    field at the centre and its signed half changes across the pixel (∂f/∂x·px/2, ∂f/∂y·py/2)."""
+    off = ((np.arange(8) + 0.5) / 4 - 1).astype(np.float32)  # sub-pixel centres, −1 … 1
+    sx, sy = np.tile(off, 8)[None, :], np.repeat(off, 8)[None, :]
+    ia = (f_a[:, None] + hx_a[:, None] * sx + hy_a[:, None] * sy) < 0
+    ib = (f_b[:, None] + hx_b[:, None] * sx + hy_b[:, None] * sy) < 0
     return (ia & ib).mean(axis=1).astype(np.float32)
 
 
