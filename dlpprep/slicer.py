@@ -334,7 +334,7 @@ class Slicer:
         # one pixel out); everything else is cut to 0 by the object
         r0, r1 = max(0, int(region[0]) - 1), min(hw[0], int(region[1]) + 1)
         c0, c1 = max(0, int(region[2]) - 1), min(hw[1], int(region[3]) + 1)
-        band_g, band_area, band_half = self._lattice_tiles_u8(z, out, (r0, r1, c0, c1), band)
+        band_g, band_hit, band_half = self._lattice_tiles_u8(z, out, (r0, r1, c0, c1), band)
         if skin is not None:
             out[skin] = 255
         if inside is not None:
@@ -342,9 +342,11 @@ class Slicer:
         else:
             _zero_outside(out, rect)
         # the lattice's own coverage at the band pixels (before the object cut it)
-        in_cand = ~np.isnan(band_area)
+        in_cand = band_hit
         lat = (band_g < 0).astype(np.float32)
-        lat[in_cand] = band_area[in_cand]
+        lat[in_cand] = _half_span_area(
+            band_g[in_cand], np.abs(band_half[0][in_cand]), np.abs(band_half[1][in_cand])
+        )  # the same numbers as the crossed pixels' areas the tiles painted
         if skin is not None:
             sk = skin.ravel()[band]
             lat[sk], in_cand = 1.0, in_cand & ~sk
@@ -371,9 +373,8 @@ class Slicer:
     def _lattice_tiles_u8(self, z: float, out: np.ndarray, region, band: np.ndarray):
         """Write the lattice's anti-aliased 8-bit coverage into ``out`` on ``region`` (r0, r1,
         c0, c1 of the window), by row tiles; return, at the window's flat indices ``band``
-        (sorted, inside the region), the field, the area where an edge crosses (NaN where
-        none does) and the field's signed half changes across the pixel in x and y
-        (∂g/∂x·px/2, ∂g/∂y·py/2).
+        (sorted, inside the region), the field, whether its tangent line crosses the pixel
+        and its signed half changes across the pixel in x and y (∂g/∂x·px/2, ∂g/∂y·py/2).
 
         Per tile (~256 KB of float32, in cache): g and its two half changes as three small
         matrix products (the level folded into g's as one more rank-1 piece, the half pixel
@@ -402,6 +403,7 @@ class Slicer:
         cuts = np.searchsorted(band, np.append(tile_starts, r1) * w)
         bi, bj = np.divmod(band, w)
         band_g, band_hx, band_hy = (np.zeros(band.size, dtype=np.float32) for _ in range(3))
+        band_hit = np.zeros(band.size, dtype=bool)
         found = _Crossings(max(1024, (r1 - r0) * wr // 16))
         for t, r in enumerate(tile_starts):
             n = min(r + step, r1) - r
@@ -433,8 +435,9 @@ class Slicer:
             np.abs(g, out=a_t)
             hit = np.flatnonzero(np.less(a_t, h, out=hit_b[:n]))
             found.add(hit, r * w if wr == w else (r, w, wr, c0), g, hx_t, hy_t)
-        band_area = _crossed_area(out, found, band)
-        return band_g, band_area, (band_hx, band_hy)
+            band_hit[ba:bb] = hit_b[:n].ravel()[loc]
+        _paint_crossed(out, found)
+        return band_g, band_hit, (band_hx, band_hy)
 
     def _lattice_factors(self, z: float, xs: np.ndarray, ys: np.ndarray, derivatives: bool = False):
         """(separable lattice field on the grid xs × ys, with its derivative factors if asked;
@@ -591,21 +594,11 @@ class _Crossings:
         self.n = a + m
 
 
-def _crossed_area(out: np.ndarray, found: _Crossings, band: np.ndarray) -> np.ndarray:
-    """The lattice's pixel areas where its tangent line crosses (``found``) written into
-    ``out`` as 8 bits; returned at the flat indices ``band``, NaN where no edge crosses."""
-    band_area = np.full(band.size, np.nan, dtype=np.float32)
-    n = found.n
-    if n == 0:
-        return band_area
-    cand = found.at[:n]
-    area = _half_span_area(*found.vals[:, :n])
-    out.ravel()[cand] = _to_u8(area)
-    if band.size:  # the lattice's own coverage where the band has an edge
-        pos = np.minimum(np.searchsorted(cand, band), n - 1)
-        in_cand = cand[pos] == band
-        band_area[in_cand] = area[pos[in_cand]]
-    return band_area
+def _paint_crossed(out: np.ndarray, found: _Crossings) -> None:
+    """Write the lattice's pixel areas where its tangent line crosses (``found``) into
+    ``out`` (the window, 8 bits)."""
+    if found.n:
+        out.ravel()[found.at[: found.n]] = _to_u8(_half_span_area(*found.vals[:, : found.n]))
 
 
 def _object_edge(shape, pl, z, x, y, px, py):
