@@ -228,29 +228,38 @@ K12_JOB = {
 def slope(
     tmp: Path, job: dict, name: str, heights_mm: tuple[float, float], *args, repeat: int = 3
 ) -> dict:
-    """layers/s between two heights of one job (start-up cancels), each height built
-    ``repeat`` times and its fastest run kept (one run's start-up varies by ±0.3 s, which
-    alone moved a 200-layer slope by 20 %), the same from the slowest runs, and the taller's
-    peak RSS."""
-    runs, slowest = [], []
+    """layers/s between two heights of one job (start-up cancels). The two heights are built
+    in turn, ``repeat`` times (low, high, low, high, ...), so both see the same host speed
+    (this machine's drifts from minute to minute; all low runs first let a drift between them
+    and the high runs bend the slope); the slope from each height's fastest run, the same
+    from the slowest runs, each pair's own slope, and the taller's peak RSS."""
+    jobs = []
     for h in heights_mm:
         size = list(job["object"]["box"]["size_mm"][:2]) + [h]
-        p = write_job(tmp, dict(job, object={"box": {"size_mm": size}}), f"{name}{h:g}")
-        tries = []
-        for _ in range(repeat):
-            tries.append(run_build(p, tmp / f"{name}{h:g}.zip", "--jobs", "2", *args))
-            (tmp / f"{name}{h:g}.zip").unlink()
-        runs.append(min(tries, key=lambda r: r["s"]))
-        slowest.append(max(r["s"] for r in tries))
-    lo, hi = runs
+        jobs.append(write_job(tmp, dict(job, object={"box": {"size_mm": size}}), f"{name}{h:g}"))
+    tries: list[list[dict]] = [[], []]
+    for _ in range(repeat):
+        for which, p in enumerate(jobs):
+            out = tmp / f"{p.stem}.zip"
+            tries[which].append(run_build(p, out, "--jobs", "2", *args))
+            out.unlink()
+    lo, hi = (min(t, key=lambda r: r["s"]) for t in tries)
+    n = hi["layers"] - lo["layers"]
+    slowest = [max(r["s"] for r in t) for t in tries]
     return {
         "layers": [lo["layers"], hi["layers"]],
         "s": [lo["s"], hi["s"]],
-        "layers_per_s": (hi["layers"] - lo["layers"]) / (hi["s"] - lo["s"]),
-        "layers_per_s_slowest": (hi["layers"] - lo["layers"]) / (slowest[1] - slowest[0]),
+        "layers_per_s": n / (hi["s"] - lo["s"]),
+        "layers_per_s_slowest": n / (slowest[1] - slowest[0]),
+        "pair_layers_per_s": [n / (b["s"] - a["s"]) for a, b in zip(*tries, strict=True)],
         "maxrss_mb": hi["maxrss_mb"],
         "runs_per_height": repeat,
     }
+
+
+def _pairs(res: dict, fmt: str) -> str:
+    """A slope's per-pair values, in run order, as 'a/b/c'."""
+    return "/".join(format(v, fmt) for v in res["pair_layers_per_s"])
 
 
 def render_cpu_ms(job: dict, tmp: Path, n: int) -> float:
@@ -301,8 +310,8 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
         (
             f"build 11520×5120 binary (19 µm, 200 × 90 mm), slope {hk[0]:g}→{hk[1]:g} mm",
             f"{k12['layers_per_s']:.1f} layers/s",
-            f"target ≥ 20; slowest runs {k12['layers_per_s_slowest']:.1f}; "
-            f"{k12['maxrss_mb']:.0f} MB peak (target < 600)",
+            f"target ≥ 20; slowest runs {k12['layers_per_s_slowest']:.1f}; pairs "
+            f"{_pairs(k12, '.1f')}; {k12['maxrss_mb']:.0f} MB peak (target < 600)",
         )
     )
     rows.append(
@@ -322,8 +331,8 @@ def frame_and_grey_rows(tmp: Path, quick: bool, out: dict) -> list[tuple[str, st
         (
             f"build 1920×1080 anti-aliased (gradient), slope {hd[0]:g}→{hd[1]:g} mm",
             f"{aa['layers_per_s']:.0f} layers/s",
-            f"target ≥ 100; slowest runs {aa['layers_per_s_slowest']:.0f}; floor: binary, "
-            f"same job {binary['layers_per_s']:.0f} layers/s",
+            f"target ≥ 100; slowest runs {aa['layers_per_s_slowest']:.0f}; pairs "
+            f"{_pairs(aa, '.0f')}; floor: binary, same job {binary['layers_per_s']:.0f} layers/s",
         )
     )
     n = 8 if quick else 30
