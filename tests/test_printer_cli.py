@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import signal
+import struct
 import subprocess
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -103,6 +105,77 @@ def test_bad_inputs_exit_2(tmp_path):
     assert r.returncode == 2 and "unknown fault item 'flop=3'" in r.stderr
     r = run("print", str(tmp_path / "x.zip"), "--port", "/dev/does-not-exist")
     assert r.returncode == 2
+
+
+def _damaged_gcode(src: Path, dst: Path) -> Path:
+    """src with run.gcode deflated and bytes inside its stream flipped (it no longer decodes)."""
+    with zipfile.ZipFile(src) as z, zipfile.ZipFile(dst, "w") as out:
+        for info in z.infolist():
+            kind = zipfile.ZIP_DEFLATED if info.filename == "run.gcode" else info.compress_type
+            out.writestr(info.filename, z.read(info), compress_type=kind)
+    data = bytearray(dst.read_bytes())
+    with zipfile.ZipFile(dst) as z:
+        info = z.getinfo("run.gcode")
+    n, e = struct.unpack("<HH", data[info.header_offset + 26 : info.header_offset + 30])
+    start = info.header_offset + 30 + n + e
+    for k in range(8, 24):
+        data[start + k] ^= 0x5A
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+def _declared_size(src: Path, dst: Path, member: str, size: int) -> Path:
+    """src with ``member``'s uncompressed size in the central directory set to ``size`` (what a
+    zip bomb's header says), its data untouched."""
+    data = bytearray(src.read_bytes())
+    pos = data.find(b"PK\x01\x02")  # the central directory's entries, in turn
+    while pos != -1:
+        n = struct.unpack("<H", data[pos + 28 : pos + 30])[0]
+        if data[pos + 46 : pos + 46 + n].decode() == member:
+            data[pos + 24 : pos + 28] = struct.pack("<I", size)
+            break
+        pos = data.find(b"PK\x01\x02", pos + 46 + n)
+    assert pos != -1
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+def test_print_refuses_damaged_or_oversized_gcode_before_opening_the_port(job, tmp_path):
+    """A run.gcode whose stream is damaged, or whose header declares more than the readers'
+    text limit (a zip bomb's), is one error line, exit 2, before any port is opened (the port
+    does not exist: reaching it would be exit 1)."""
+    bad = _damaged_gcode(job, tmp_path / "damaged.zip")
+    r = run("print", str(bad), "--port", "/dev/does-not-exist")
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    assert r.stderr.startswith("error: damaged.zip: member run.gcode is damaged"), r.stderr
+    big = _declared_size(job, tmp_path / "bomb.zip", "run.gcode", 3 << 30)
+    t = time.perf_counter()
+    r = run("print", str(big), "--port", "/dev/does-not-exist")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip() == (
+        "error: bomb.zip: run.gcode declares 3,221,225,472 bytes, above the limit of 268,435,456"
+    )
+    assert time.perf_counter() - t < 30  # refused from the header, not after inflating it
+
+
+def test_stored_job_the_printer_cannot_read_is_its_error_line(job, tmp_path):
+    """A stored archive whose run.gcode does not decode: the (mock) printer answers M24 with an
+    error line, which ``print --from-storage`` reports as its one error line (exit 1); the
+    light stays off."""
+    _damaged_gcode(job, tmp_path / job.name)
+    with MockPrinter(tmp_path, time_scale=1e5) as m:
+        pr = run("print", str(job), "--port", m.port, "--from-storage", job.name, "--timeout", "2")
+        assert pr.returncode == 1, pr.stderr
+        assert (
+            pr.stderr.strip()
+            .splitlines()[-1]
+            .startswith(
+                f"error: printer reported an error: Error:cannot run {job.name}: {job.name}: member "
+                "run.gcode is damaged"
+            )
+        ), pr.stderr
+        assert m.exposures == [] and not m.light_on
 
 
 def test_unopenable_port_exits_1(job):

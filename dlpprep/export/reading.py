@@ -106,6 +106,8 @@ def read_member(zf: zipfile.ZipFile, name: str, limit: int) -> bytes:
             )
         with zf.open(info) as f:
             data = f.read(limit + 1)
+    except ArchiveError:  # the size refusal above, as it is
+        raise
     except KeyError:
         raise ArchiveError(f"{where}: no member {name}") from None
     except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as e:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import logging
 import sys
-import zipfile
 from pathlib import Path
 
 import click
@@ -25,7 +24,7 @@ from rich.progress import (
     TransferSpeedColumn,
 )
 
-from dlpprep.errors import DlpprepError
+from dlpprep.errors import ArchiveError, DlpprepError
 from dlpprep.profiles import PrinterProfile, load_printer
 
 DEFAULT_PRINTER = "generic-dlp-1080p"
@@ -39,14 +38,16 @@ def _profile_for(
     archive: Path | None, printer: str | None, timeout: float | None
 ) -> PrinterProfile:
     """The printer profile: ``--printer``, else the one recorded in the archive, else generic."""
+    from dlpprep.export.reading import MAX_TEXT_BYTES, open_zip, read_member
+
     ref = printer
     if ref is None and archive is not None:
         try:
-            with zipfile.ZipFile(archive) as z:
-                meta = json.loads(z.read("dlpprep.json"))
+            with open_zip(archive) as z:
+                meta = json.loads(read_member(z, "dlpprep.json", MAX_TEXT_BYTES))
             p = meta.get("printer")
             ref = p.get("id") if isinstance(p, dict) else p if isinstance(p, str) else None
-        except (KeyError, OSError, ValueError, zipfile.BadZipFile, AttributeError):
+        except (ArchiveError, ValueError, AttributeError):  # no or unreadable record: generic
             ref = None
     overrides = {"serial": {"timeout_s": timeout}} if timeout else None
     try:

@@ -9,12 +9,12 @@ uses. Keeping the layers apart is what lets the runner wait per layer and resume
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from dlpprep.errors import ArchiveError
 from dlpprep.export.chitubox import GcodeLayer, parse_run_gcode
+from dlpprep.export.reading import MAX_TEXT_BYTES, as_text, open_zip, read_member
 from dlpprep.printer.protocol import command_word, dwell_s, param
 
 Layer = GcodeLayer  # one layer's commands; ``number`` is 1-based (the image is ``<number>.png``)
@@ -55,19 +55,17 @@ def parse_gcode(text: str) -> GcodeJob:
 
 
 def read_archive(path: str | Path) -> GcodeJob:
-    """The G-code job inside a ChiTuBox-style zip; a clear error for anything else."""
+    """The G-code job inside a ChiTuBox-style zip; a clear one-line error for anything else
+    (not a zip, no run.gcode, a damaged member, a run.gcode above the readers' text limit,
+    declared or inflated), before anything is sent."""
     p = Path(path)
     if not p.is_file():
         raise ArchiveError(f"archive not found: {p}", fix="check the path")
-    try:
-        with zipfile.ZipFile(p) as z:
-            try:
-                text = z.read("run.gcode").decode("utf-8", "replace")
-            except KeyError:
-                raise ArchiveError(
-                    f"{p.name} has no run.gcode",
-                    fix="print needs a ChiTuBox-style zip (dlpprep build --format zip)",
-                ) from None
-    except zipfile.BadZipFile:
-        raise ArchiveError(f"{p.name} is not a zip archive") from None
+    with open_zip(p) as z:
+        if "run.gcode" not in z.namelist():
+            raise ArchiveError(
+                f"{p.name} has no run.gcode",
+                fix="print needs a ChiTuBox-style zip (dlpprep build --format zip)",
+            )
+        text = as_text(read_member(z, "run.gcode", MAX_TEXT_BYTES))
     return parse_gcode(text)

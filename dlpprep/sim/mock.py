@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from dlpprep.errors import ArchiveError
+from dlpprep.export.reading import MAX_TEXT_BYTES, as_text, open_zip, read_member
 from dlpprep.printer.protocol import command_word, dwell_s, param, parse_line
 from dlpprep.printer.ymodem import YmodemError, YmodemReceiver
 from dlpprep.sim.faults import Every, Faults
@@ -638,8 +640,11 @@ class MockPrinter:
         if js["running"]:
             js["paused"] = False
             return []
-        with zipfile.ZipFile(self.storage / self.selected) as z:
-            gcode = z.read("run.gcode").decode("utf-8", "replace").splitlines()
+        try:  # what was uploaded is the sender's: read it as the readers do, bounded
+            with open_zip(self.storage / self.selected) as z:
+                gcode = as_text(read_member(z, "run.gcode", MAX_TEXT_BYTES)).splitlines()
+        except ArchiveError as e:
+            return [f"Error:cannot run {self.selected}: {e}"]
         js.update(running=True, paused=False, abort=False, pos=0, size=len(gcode))
         self._event("job_started", name=self.selected)
         self._job = threading.Thread(target=self._run_job, args=(gcode,), daemon=True)
