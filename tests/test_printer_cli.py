@@ -167,14 +167,9 @@ def test_stored_job_the_printer_cannot_read_is_its_error_line(job, tmp_path):
     with MockPrinter(tmp_path, time_scale=1e5) as m:
         pr = run("print", str(job), "--port", m.port, "--from-storage", job.name, "--timeout", "2")
         assert pr.returncode == 1, pr.stderr
-        assert (
-            pr.stderr.strip()
-            .splitlines()[-1]
-            .startswith(
-                f"error: printer reported an error: Error:cannot run {job.name}: {job.name}: member "
-                "run.gcode is damaged"
-            )
-        ), pr.stderr
+        last = pr.stderr.strip().splitlines()[-1]
+        want = f"error: printer reported an error: Error:cannot run {job.name}: {job.name}: "
+        assert last.startswith(want + "member run.gcode is damaged"), pr.stderr
         assert m.exposures == [] and not m.light_on
 
 
