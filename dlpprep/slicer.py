@@ -354,9 +354,7 @@ class Slicer:
         idx, lattice_cov, in_cand = band[keep], lat[keep], in_cand[keep]
         g_b, hx_b, hy_b = band_g[keep], band_half[0][keep], band_half[1][keep]
         i, j = np.divmod(idx, hw[1])
-        sdf_p, ox, oy = _object_edge(shape, pl, z, xs[j], ys[i], px, py)
-        ox *= np.float32(0.5 * px)  # the wall's half changes across the pixel
-        oy *= np.float32(0.5 * py)
+        sdf_p, ox, oy = _object_edge(shape, pl, z, xs[j], ys[i], px, py)  # half changes
         ax, ay = np.abs(ox), np.abs(oy)
         crossed = np.abs(sdf_p) < ax + ay
         cov_o = (sdf_p < 0).astype(np.float32)
@@ -602,22 +600,19 @@ def _paint_crossed(out: np.ndarray, found: _Crossings) -> None:
 
 
 def _object_edge(shape, pl, z, x, y, px, py):
-    """Object distance at pixel centres (x, y) and, within a pixel of the wall, its gradient
-    from exact differences a quarter pixel apart (zero elsewhere); float32."""
+    """Object distance at pixel centres (x, y) and, within a pixel of the wall, its signed half
+    changes across the pixel in x and y (∂sdf/∂x·px/2, ∂sdf/∂y·py/2: the exact differences a
+    quarter pixel either side of the centre; zero elsewhere); float32."""
     x32, y32 = x.astype(np.float32), y.astype(np.float32)
     sdf_p = shape.points_sdf(pl, z, x32, y32).astype(np.float32)
     near = np.flatnonzero(np.abs(sdf_p) < np.float32(px + py))
     xn, yn = x[near], y[near]
     dx, dy = 0.25 * px, 0.25 * py
-    ox = np.zeros_like(sdf_p)
-    oy = np.zeros_like(sdf_p)
-    ox[near] = (shape.points_sdf(pl, z, xn + dx, yn) - shape.points_sdf(pl, z, xn - dx, yn)) / (
-        2 * dx
-    )
-    oy[near] = (shape.points_sdf(pl, z, xn, yn + dy) - shape.points_sdf(pl, z, xn, yn - dy)) / (
-        2 * dy
-    )
-    return sdf_p, ox, oy
+    hx = np.zeros_like(sdf_p)
+    hy = np.zeros_like(sdf_p)
+    hx[near] = shape.points_sdf(pl, z, xn + dx, yn) - shape.points_sdf(pl, z, xn - dx, yn)
+    hy[near] = shape.points_sdf(pl, z, xn, yn + dy) - shape.points_sdf(pl, z, xn, yn - dy)
+    return sdf_p, hx, hy
 
 
 def _two_planes(f_a, hx_a, hy_a, f_b, hx_b, hy_b) -> np.ndarray:
