@@ -432,7 +432,12 @@ class Slicer:
             np.add(hx_t, hy_t, out=h)
             np.abs(g, out=a_t)
             hit = np.flatnonzero(np.less(a_t, h, out=hit_b[:n]))
-            found.add(hit, r * w if wr == w else (r, w, wr, c0), g, hx_t, hy_t)
+            if wr == w:  # the tile is whole rows of the window
+                at = hit + r * w
+            else:
+                ti, tj = np.divmod(hit, wr)
+                at = (ti + r) * w + (tj + c0)
+            found.add(at, hit, g, hx_t, hy_t)
             band_hit[ba:bb] = hit_b[:n].ravel()[loc]
         _paint_crossed(out, found)
         return band_g, band_hit, (band_hx, band_hy)
@@ -571,9 +576,9 @@ class _Crossings:
         self.at = np.empty(capacity, dtype=np.int64)
         self.vals = np.empty((3, capacity), dtype=np.float32)
 
-    def add(self, hit: np.ndarray, offset, g: np.ndarray, hx: np.ndarray, hy: np.ndarray):
-        """Append the tile's pixels ``hit`` (flat in the tile); ``offset`` turns them into
-        window flat indices: the tile's first index (whole rows) or (row, w, tile width, c0)."""
+    def add(self, at: np.ndarray, hit: np.ndarray, g: np.ndarray, hx: np.ndarray, hy: np.ndarray):
+        """Append a tile's crossed pixels: ``at`` their window flat indices, ``hit`` their flat
+        indices in the tile's arrays g, |hx|, |hy|."""
         m, a = hit.size, self.n
         if a + m > self.at.size:
             cap = max(2 * self.at.size, a + m)
@@ -581,12 +586,7 @@ class _Crossings:
             grown = np.empty((3, cap), dtype=np.float32)
             grown[:, :a] = self.vals[:, :a]
             self.vals = grown
-        if isinstance(offset, tuple):
-            r, w, wr, c0 = offset
-            ci, cj = np.divmod(hit, wr)
-            self.at[a : a + m] = (ci + r) * w + (cj + c0)
-        else:
-            np.add(hit, offset, out=self.at[a : a + m])
+        self.at[a : a + m] = at
         v = self.vals[:, a : a + m]
         v[0], v[1], v[2] = g.ravel()[hit], hx.ravel()[hit], hy.ravel()[hit]
         self.n = a + m

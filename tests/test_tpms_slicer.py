@@ -237,7 +237,7 @@ def test_binary_into_overwrites_a_used_buffer_and_counts_its_solid(spec, shape):
 
 def test_crossings_grow_and_keep_every_tile_in_order():
     """The crossed-pixel buffers start small and grow: what comes out is every tile's pixels
-    in order, at window flat indices, for whole-row tiles and for tiles narrower than a row."""
+    in order, with their window flat indices (whole-row tiles and tiles narrower than a row)."""
     rng = np.random.default_rng(5)
     w, wr, c0 = 12, 7, 3
     found = slicer_mod._Crossings(1)
@@ -246,9 +246,9 @@ def test_crossings_grow_and_keep_every_tile_in_order():
         g, hx, hy = (rng.normal(size=(3, wr)).astype(np.float32) for _ in range(3))
         hit = np.flatnonzero(rng.random(3 * wr) < 0.4)
         whole = r % 2 == 0
-        found.add(hit, r * w if whole else (r, w, wr, c0), g, hx, hy)
         i, j = np.divmod(hit, wr)
         want_at.append(hit + r * w if whole else (i + r) * w + j + c0)
+        found.add(want_at[-1], hit, g, hx, hy)
         want_vals.append(np.stack([x.ravel()[hit] for x in (g, hx, hy)]))
     assert np.array_equal(found.at[: found.n], np.concatenate(want_at))
     assert np.array_equal(found.vals[:, : found.n], np.concatenate(want_vals, axis=1))
