@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import struct
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -47,3 +49,17 @@ def write_job(tmp_path: Path):
         return path
 
     return _write
+
+
+def flip_member_bytes(src: Path, dst: Path, member: str, at: list[int]) -> Path:
+    """src copied to dst with the bytes at offsets ``at`` of ``member``'s stored (compressed)
+    data inverted: its CRC, or its deflate stream, no longer holds."""
+    data = bytearray(src.read_bytes())
+    with zipfile.ZipFile(src) as z:
+        info = z.getinfo(member)
+    off = info.header_offset  # local header: 30 bytes, then the name and the extra field
+    n, e = struct.unpack("<HH", data[off + 26 : off + 30])
+    for k in at:
+        data[off + 30 + n + e + k] ^= 0xFF
+    dst.write_bytes(bytes(data))
+    return dst

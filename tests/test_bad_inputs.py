@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 from dlpprep.cli import cli
 from dlpprep.errors import DlpprepError
 from dlpprep.safety import SIGNATURE
-from tests.conftest import REPO, run_cli, small_printer
+from tests.conftest import REPO, flip_member_bytes, run_cli, small_printer
 
 NAN, INF = float("nan"), float("inf")
 
@@ -139,14 +139,9 @@ def member_edit(member: str, new: bytes) -> Callable[[str, bytes], bytes]:
 
 def corrupt_crc(src: Path, dst: Path) -> Path:
     """Flip one byte inside the stored data of 1.png (its CRC no longer matches)."""
-    data = bytearray(src.read_bytes())
     with zipfile.ZipFile(src) as z:
-        info = z.getinfo("1.png")
-    off = info.header_offset
-    n, e = struct.unpack("<HH", data[off + 26 : off + 30])
-    data[off + 30 + n + e + info.compress_size // 2] ^= 0xFF
-    dst.write_bytes(bytes(data))
-    return dst
+        half = z.getinfo("1.png").compress_size // 2
+    return flip_member_bytes(src, dst, "1.png", [half])
 
 
 def snapshot(root: Path) -> dict[str, tuple]:

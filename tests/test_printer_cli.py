@@ -14,6 +14,7 @@ import pytest
 
 from dlpprep.sim.mock import MockPrinter
 from dlpprep.sim.synthetic import write_archive
+from tests.conftest import flip_member_bytes
 
 DLPPREP = [sys.executable, "-m", "dlpprep"]
 
@@ -113,15 +114,7 @@ def _damaged_gcode(src: Path, dst: Path) -> Path:
         for info in z.infolist():
             kind = zipfile.ZIP_DEFLATED if info.filename == "run.gcode" else info.compress_type
             out.writestr(info.filename, z.read(info), compress_type=kind)
-    data = bytearray(dst.read_bytes())
-    with zipfile.ZipFile(dst) as z:
-        info = z.getinfo("run.gcode")
-    n, e = struct.unpack("<HH", data[info.header_offset + 26 : info.header_offset + 30])
-    start = info.header_offset + 30 + n + e
-    for k in range(8, 24):
-        data[start + k] ^= 0x5A
-    dst.write_bytes(bytes(data))
-    return dst
+    return flip_member_bytes(dst, dst, "run.gcode", list(range(8, 24)))
 
 
 def _declared_size(src: Path, dst: Path, member: str, size: int) -> Path:
