@@ -5,7 +5,10 @@
 1. Peak RSS growth of one rendering process per full-HD frame pixel, for each anti-aliasing
    mode and with a skin (the basis of ``safety.WORK_BYTES_PER_PX``), each in a fresh process;
 2. a 1000 × 1000 px PNG whose stream inflates to 200 MB: memory and time of inspect's decoder
-   (refused) against an unbounded inflate, each in a fresh process.
+   (refused) against an unbounded inflate, each in a fresh process;
+3. parsing run.gcode (the one parser, ``export.chitubox.parse_run_gcode``): dlpprep's own
+   G-code repeated to 32 MB, short ``G1`` lines just under the line limit and past it; peak RSS
+   growth and time, each in a fresh process.
 """
 
 from __future__ import annotations
@@ -66,6 +69,32 @@ print(f"{len(png) / 1e3:.0f} KB PNG: {(resource.getrusage(resource.RUSAGE_SELF).
 """  # noqa: E501
 
 
+_GCODE = """
+import resource, sys, time
+from dlpprep.errors import ArchiveError
+from dlpprep.export.chitubox import parse_run_gcode
+from dlpprep.export.reading import MAX_GCODE_LINES
+from dlpprep.sim.synthetic import job_gcode
+kind = sys.argv[1]
+if kind == "real":
+    one = job_gcode(1000, exposure_s=8.0, burn_in_layers=3, burn_in_s=30.0)
+    text = one * (32 * 2**20 // len(one))
+else:
+    n = MAX_GCODE_LINES - 10 if kind == "under" else 2 * MAX_GCODE_LINES
+    text = ";LAYER_START:0\\n" + "G1\\n" * n
+r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t = time.perf_counter()
+try:
+    what = f"{len(parse_run_gcode(text).layers):,} layers"
+except ArchiveError:
+    what = "refused"
+dt = time.perf_counter() - t
+grow = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - r0) / 1024
+lines = text.count(chr(10))
+print(f"{len(text) / 2**20:.0f} MB, {lines:,} lines: {what}, {grow:.0f} MB, {dt:.2f} s")
+"""
+
+
 def _run(code: str, *args: str) -> str:
     env = {"PYTHONPATH": str(REPO)}
     out = subprocess.run(
@@ -81,6 +110,9 @@ def main() -> None:
     print("decompression bomb (stream inflating to 200 MB):")
     for how in ("unbounded", "decode_layer"):
         print(f"  {how:12s}: {_run(_BOMB, how)}")
+    print("run.gcode parse, peak RSS growth and time:")
+    for kind in ("real", "under", "over"):
+        print(f"  {kind:5s}: {_run(_GCODE, kind)}")
 
 
 if __name__ == "__main__":

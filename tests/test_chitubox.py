@@ -9,9 +9,15 @@ import io
 import zipfile
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from PIL import Image
 
+from dlpprep.errors import ArchiveError
+from dlpprep.export import chitubox
+from dlpprep.export.reading import MAX_GCODE_LINES, MAX_LAYERS, _chunk_lines, text_lines
 from dlpprep.inspect import open_archive
+from dlpprep.sim.synthetic import job_gcode
 
 from .conftest import REPO, run_cli, small_printer
 
@@ -77,10 +83,8 @@ def test_one_run_gcode_parser_for_inspect_and_printer():
     """inspect and the printer read run.gcode with the ChiTuBox module's parser: same images,
     light times and z; a file without ;LAYER_START sections has one layer per M6054 (inspect
     reads it, the printer refuses it)."""
-    from dlpprep.errors import ArchiveError
     from dlpprep.export.chitubox import parse_run_gcode
     from dlpprep.printer.gcode import parse_gcode
-    from dlpprep.sim.synthetic import job_gcode
 
     text = job_gcode(4, layer_mm=0.05, exposure_s=3.0, burn_in_layers=1, burn_in_s=9.0)
     g, job = parse_run_gcode(text), parse_gcode(text)
@@ -106,6 +110,51 @@ def test_one_run_gcode_parser_for_inspect_and_printer():
     ]
     with pytest.raises(ArchiveError, match="LAYER_START"):
         parse_gcode(plain)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text(alphabet="G1; \r\n", max_size=80), st.integers(1, 9))
+def test_run_gcode_lines_break_where_the_printers_line_readers_break_them(text, chunk):
+    """Lines end at \\n, \\r\\n or \\r (UVtools' StreamReader.ReadLine; Marlin's SD reader ends
+    a line at either character): for text of these characters, exactly str.splitlines, at
+    any chunk size; the count checked against the limit is the number of lines."""
+    want = text.splitlines()
+    assert list(_chunk_lines(text, "\r" in text, chunk)) == want
+    assert list(text_lines(text, "run.gcode", limit=len(want))) == want
+    if want:
+        with pytest.raises(ArchiveError, match=f"has {len(want):,} lines, above the limit"):
+            text_lines(text, "run.gcode", limit=len(want) - 1)
+
+
+def test_run_gcode_past_its_line_or_layer_limit_is_refused(monkeypatch):
+    """A run.gcode of more lines than MAX_GCODE_LINES is refused from its line count before a
+    line is parsed (short lines would otherwise hold ~60 B each, parsed); one of more
+    layers than MAX_LAYERS when the layer past the limit begins."""
+    text = job_gcode(4, layer_mm=0.05, exposure_s=3.0, burn_in_layers=1, burn_in_s=9.0)
+    n = len(text.splitlines())
+    monkeypatch.setattr("dlpprep.export.reading.MAX_GCODE_LINES", n - 1)
+    with pytest.raises(ArchiveError, match=f"run.gcode has {n:,} lines, above the limit"):
+        chitubox.parse_run_gcode(text)
+    monkeypatch.setattr("dlpprep.export.reading.MAX_GCODE_LINES", n)
+    assert len(chitubox.parse_run_gcode(text).layers) == 4
+    monkeypatch.setattr(chitubox, "MAX_LAYERS", 3)
+    with pytest.raises(ArchiveError, match="run.gcode has more than 3 layers"):
+        chitubox.parse_run_gcode(text)
+    plain = "".join(f'M6054 "{k + 1}.png"\nM106 S255\nG4 P100\nM106 S0\n' for k in range(4))
+    with pytest.raises(ArchiveError, match="run.gcode has more than 3 layers"):
+        chitubox.parse_run_gcode(plain)  # layers begun by M6054 alone count the same
+
+
+def test_the_largest_job_dlpprep_builds_reads_back_under_the_line_limit(tmp_path, write_job):
+    """dlpprep's own run.gcode at MAX_LAYERS layers stays under MAX_GCODE_LINES (lines per
+    layer measured on a built archive, its start and end blocks added once)."""
+    with zipfile.ZipFile(_build(tmp_path, write_job, "lines")) as z:
+        lines = z.read("run.gcode").decode("ascii").splitlines()
+    starts = [i for i, line in enumerate(lines) if line.startswith(";LAYER_START")]
+    per_layer = starts[1] - starts[0]
+    fixed = len(lines) - per_layer * len(starts)
+    assert len(starts) >= 2 and per_layer <= 12
+    assert per_layer * MAX_LAYERS + fixed <= MAX_GCODE_LINES
 
 
 def test_header_weight_is_volume_times_the_resin_profiles_density(tmp_path, write_job):

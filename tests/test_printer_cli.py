@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from dlpprep.export.reading import MAX_GCODE_LINES
 from dlpprep.sim.mock import MockPrinter
 from dlpprep.sim.synthetic import write_archive
 from tests.conftest import flip_member_bytes
@@ -152,18 +153,48 @@ def test_print_refuses_damaged_or_oversized_gcode_before_opening_the_port(job, t
     assert time.perf_counter() - t < 30  # refused from the header, not after inflating it
 
 
+def _many_lines(src: Path, dst: Path) -> Path:
+    """src with MAX_GCODE_LINES more lines of "G1" at the end of its run.gcode, deflated."""
+    with zipfile.ZipFile(src) as z, zipfile.ZipFile(dst, "w") as out:
+        for info in z.infolist():
+            data = z.read(info)
+            if info.filename == "run.gcode":
+                data += b"G1\n" * MAX_GCODE_LINES
+            out.writestr(info.filename, data, compress_type=zipfile.ZIP_DEFLATED)
+    return dst
+
+
+def test_print_and_inspect_refuse_a_run_gcode_of_too_many_lines_before_parsing_it(job, tmp_path):
+    """A run.gcode within the byte limit but of millions of short lines (12 MB of "G1",
+    deflated to a few KB: parsed, each line would be a string of its own) is one error line
+    naming its line count, exit 2, before the port is opened and before it is parsed."""
+    bad = _many_lines(job, tmp_path / "lines.zip")
+    n = len(zipfile.ZipFile(bad).read("run.gcode").splitlines())
+    want = f"error: lines.zip: run.gcode has {n:,} lines, above the limit of {MAX_GCODE_LINES:,}"
+    for args in (("print", str(bad), "--port", "/dev/does-not-exist"), ("inspect", str(bad))):
+        r = run(*args)
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.startswith(want), r.stderr
+        assert "re-export it from its slicer" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_stored_job_the_printer_cannot_read_is_its_error_line(job, tmp_path):
     """A stored archive whose run.gcode does not decode: the (mock) printer answers M24 with an
     error line, which ``print --from-storage`` reports as its one error line (exit 1); the
-    light stays off."""
+    light stays off. So is one of more lines than the readers' limit."""
     _damaged_gcode(job, tmp_path / job.name)
+    _many_lines(job, tmp_path / "lines.zip")
     with MockPrinter(tmp_path, time_scale=1e5) as m:
-        pr = run("print", str(job), "--port", m.port, "--from-storage", job.name, "--timeout", "2")
-        assert pr.returncode == 1, pr.stderr
-        last = pr.stderr.strip().splitlines()[-1]
-        want = f"error: printer reported an error: Error:cannot run {job.name}: {job.name}: "
-        assert last.startswith(want + "member run.gcode is damaged"), pr.stderr
-        assert m.exposures == [] and not m.light_on
+        for name, why in (
+            (job.name, f"{job.name}: member run.gcode is damaged"),
+            ("lines.zip", "run.gcode has 4,"),
+        ):
+            pr = run("print", str(job), "--port", m.port, "--from-storage", name, "--timeout", "2")
+            assert pr.returncode == 1, pr.stderr
+            last = pr.stderr.strip().splitlines()[-1]
+            want = f"error: printer reported an error: Error:cannot run {name}: "
+            assert last.startswith(want + why), pr.stderr
+            assert m.exposures == [] and not m.light_on
 
 
 def test_unopenable_port_exits_1(job):

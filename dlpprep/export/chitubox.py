@@ -47,6 +47,7 @@ from dlpprep.export.reading import (
     header_num,
     open_zip,
     read_member,
+    text_lines,
 )
 from dlpprep.export.sl1 import thumbnail
 from dlpprep.safety import MAX_SIDE_PX
@@ -224,10 +225,11 @@ def run_gcode(meta: ArchiveMeta, totals: ArchiveTotals) -> str:
     return "\n".join(lines)
 
 
-def parse_header(gcode: str) -> dict[str, str]:
-    """The ``;key:value`` lines before the first non-header line, as a strict reader does."""
+def parse_header(gcode: str, name: str = "run.gcode") -> dict[str, str]:
+    """The ``;key:value`` lines before the first non-header line, as a strict reader does
+    (``name``: the file's, for errors)."""
     out: dict[str, str] = {}
-    for line in gcode.splitlines():
+    for line in text_lines(gcode, name):
         if not line.startswith(";") or ":" not in line:
             break
         key, _, value = line[1:].partition(":")
@@ -272,8 +274,11 @@ class RunGcode:
     sectioned: bool
 
 
+_PARAMS = {c: re.compile(rf"(?:^|\s){c}(-?\d+(?:\.\d*)?|-?\.\d+)", re.IGNORECASE) for c in "PS"}
+
+
 def _param(cmd: str, letter: str) -> float | None:
-    m = re.search(rf"(?:^|\s){letter}(-?\d+(?:\.\d*)?|-?\.\d+)", cmd, re.IGNORECASE)
+    m = _PARAMS[letter].search(cmd)
     return float(m.group(1)) if m else None
 
 
@@ -285,34 +290,38 @@ def _current_z(line: str, z: float | None) -> float | None:
     return v if math.isfinite(v) else z
 
 
-def parse_run_gcode(text: str) -> RunGcode:
+_LAYER_START = re.compile(r"(?:\A|[\r\n])\s*;LAYER_START")  # a line that starts one
+
+
+def parse_run_gcode(text: str, name: str = "run.gcode") -> RunGcode:
     """The one ``run.gcode`` parser: header by the strict readers' rule (:func:`parse_header`),
     layers by ``;LAYER_START`` sections (or by ``M6054`` in files without them), exposure (s)
-    as the ``G4`` dwell while ``M106 S>0`` holds the light on (``G4 P`` ms, ``G4 S`` s)."""
-    lines = [raw.strip() for raw in text.splitlines()]
-    sectioned = any(line.startswith(";LAYER_START") for line in lines)
-    g = RunGcode(parse_header(text), [], [], [], sectioned)
+    as the ``G4`` dwell while ``M106 S>0`` holds the light on (``G4 P`` ms, ``G4 S`` s).
+    Lines are read one at a time; a file above ``MAX_GCODE_LINES`` lines or ``MAX_LAYERS``
+    layers is an :class:`ArchiveError` naming ``name`` (what it holds parsed is bounded)."""
+    lines = text_lines(text, name)  # checks the line count before any is made
+    sectioned = _LAYER_START.search(text) is not None
+    g = RunGcode(parse_header(text, name), [], [], [], sectioned)
     section, layer, light, z = "body", None, False, None
-    for line in lines:
-        marker = next((m for m in _MARKERS if line.startswith(";" + m[0])), None)
-        if marker is not None or line.startswith(";LAYER_START"):
-            section = marker[1] if marker else "layer"
-            layer = GcodeLayer(len(g.layers) + 1) if marker is None else None
-            g.layers += [layer] if layer else []
-            light = False
+    for raw in lines:
+        line = raw.strip()
+        if line[:1] == ";":  # a comment: a section marker, the layer's height, or nothing
+            marker = next((m for m in _MARKERS if line.startswith(m[0], 1)), None)
+            if marker is not None or line.startswith(";LAYER_START"):
+                section = marker[1] if marker else "layer"
+                layer = _new_layer(g, None, name) if marker is None else None
+                light = False
+            elif line[1:9].lower() == "currpos:":
+                z = _current_z(line, z)
+                if sectioned and layer is not None:
+                    layer.z = z
             continue
-        if line.lower().startswith(";currpos:"):
-            z = _current_z(line, z)
-            if sectioned and layer is not None:
-                layer.z = z
-            continue
-        cmd = line.split(";", 1)[0].strip()
+        cmd = line.split(";", 1)[0].rstrip()
         if not cmd:
             continue
         word = m.group(0).upper() if (m := _WORD.match(cmd)) else ""
         if word == "M6054" and not sectioned and section in ("body", "layer"):
-            layer, section, light = GcodeLayer(len(g.layers) + 1, z=z), "layer", False
-            g.layers.append(layer)
+            layer, section, light = _new_layer(g, z, name), "layer", False
         if section == "layer" and layer is not None:
             light = _step_layer(layer, word, cmd, light)
         elif section == "start" or (section == "body" and not g.layers):
@@ -320,6 +329,18 @@ def parse_run_gcode(text: str) -> RunGcode:
         else:
             g.end.append(cmd)
     return g
+
+
+def _new_layer(g: RunGcode, z: float | None, name: str) -> GcodeLayer:
+    """A new last layer of ``g`` (at ``z`` mm); refused past ``MAX_LAYERS``."""
+    if len(g.layers) >= MAX_LAYERS:
+        raise ArchiveError(
+            f"{name} has more than {MAX_LAYERS:,} layers",
+            fix="no real job has as many: re-export it from its slicer",
+        )
+    layer = GcodeLayer(len(g.layers) + 1, z=z)
+    g.layers.append(layer)
+    return layer
 
 
 def _step_layer(layer: GcodeLayer, word: str, cmd: str, light: bool) -> bool:
@@ -359,7 +380,9 @@ def read_layout(
 ) -> Archive:
     """An :class:`Archive` from ``run.gcode`` text and the entries ``names`` (``read`` gives
     one's bytes): shared by the zip and the PNG folder."""
-    g = parse_run_gcode(gcode)
+    g = parse_run_gcode(
+        gcode, f"{path.name}: run.gcode" if fmt == "zip" else str(path / "run.gcode")
+    )
     header, notes = g.header, []
     shown = [layer for layer in g.layers if layer.image is not None]
     layer_names, exposures = _shown_layers(path, shown, names)

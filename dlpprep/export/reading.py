@@ -22,6 +22,7 @@ import numpy as np
 
 from dlpprep.errors import ArchiveError
 from dlpprep.safety import MAX_FRAME_PX, MAX_SIDE_PX
+from dlpprep.safety import MAX_LAYERS as MAX_LAYERS  # the readers' limit is the builder's
 
 try:  # ISA-L inflates the same zlib streams several times faster
     from isal.isal_zlib import decompressobj as _inflater
@@ -29,8 +30,11 @@ except ImportError:  # pragma: no cover
     from zlib import decompressobj as _inflater
 
 MAX_MEMBER_BYTES = 1 << 30  # no layer PNG or G-code of a real job is a GiB compressed or not
-MAX_TEXT_BYTES = 256 << 20  # run.gcode, config.ini, prusaslicer.ini, dlpprep.json
-MAX_LAYERS = 200_000
+MAX_TEXT_BYTES = 256 << 20  # run.gcode, dlpprep.json
+MAX_INI_BYTES = 4 << 20  # SL1 config.ini, prusaslicer.ini: a few KB in real archives
+# a run.gcode's lines: 20 a layer at MAX_LAYERS (dlpprep writes 11 a layer). Its list of
+# commands holds ~60 B a line, so this bounds what parsing a short-lined file can take.
+MAX_GCODE_LINES = 4_000_000
 
 
 @dataclass
@@ -132,6 +136,40 @@ def read_file(path: Path, limit: int) -> bytes:
 def as_text(data: bytes) -> str:
     """A text member as str (undecodable bytes replaced)."""
     return data.decode("utf-8", "replace")
+
+
+def text_lines(text: str, name: str, limit: int | None = None) -> Iterator[str]:
+    """``text``'s lines, broken at ``\\n``, ``\\r\\n`` or ``\\r`` as the printers' and UVtools'
+    line readers break them, made a chunk at a time (a list of them all would hold ~60 B a
+    line); an :class:`ArchiveError` above ``limit`` lines (``MAX_GCODE_LINES`` if None), raised
+    here before any is made."""
+    limit = MAX_GCODE_LINES if limit is None else limit
+    cr = text.count("\r")
+    breaks = text.count("\n") + cr - (text.count("\r\n") if cr else 0)
+    count = breaks + (bool(text) and not text.endswith(("\n", "\r")))
+    if count > limit:
+        raise ArchiveError(
+            f"{name} has {count:,} lines, above the limit of {limit:,}",
+            fix="a real job has about a dozen a layer: re-export it from its slicer",
+        )
+    return _chunk_lines(text, cr > 0)
+
+
+def _chunk_lines(text: str, cr: bool, chunk: int = 1 << 20) -> Iterator[str]:
+    """The lines of ``text`` (``cr``: it holds a ``\\r``), split ``chunk`` characters or so at
+    a time."""
+    start = 0
+    while start < len(text):
+        cut = text.find("\n", start + chunk)  # the cut follows a \n: no \r\n is split
+        end = len(text) if cut < 0 else cut + 1
+        part = text[start:end]
+        if cr:
+            part = part.replace("\r\n", "\n").replace("\r", "\n")
+        lines = part.split("\n")
+        if part.endswith("\n"):
+            lines.pop()
+        yield from lines
+        start = end
 
 
 def png_size(data: bytes) -> tuple[int, int] | None:

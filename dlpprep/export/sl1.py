@@ -54,6 +54,7 @@ from dlpprep.export.common import (
 )
 from dlpprep.export.png import encode_rgb
 from dlpprep.export.reading import (
+    MAX_INI_BYTES,
     MAX_LAYERS,
     MAX_MEMBER_BYTES,
     MAX_TEXT_BYTES,
@@ -327,9 +328,9 @@ def read(path: Path) -> Archive:
 
 def _read(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
     """The description of an open SL1 archive, from config.ini, prusaslicer.ini and the PNGs."""
-    cfg = parse_ini(as_text(read_member(zf, "config.ini", MAX_TEXT_BYTES)))
+    cfg = parse_ini(as_text(read_member(zf, "config.ini", MAX_INI_BYTES)))
     printer = (
-        parse_ini(as_text(read_member(zf, "prusaslicer.ini", MAX_TEXT_BYTES)))
+        parse_ini(as_text(read_member(zf, "prusaslicer.ini", MAX_INI_BYTES)))
         if "prusaslicer.ini" in names
         else {}
     )

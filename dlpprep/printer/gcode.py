@@ -45,10 +45,10 @@ class GcodeJob:
         return total
 
 
-def parse_gcode(text: str) -> GcodeJob:
+def parse_gcode(text: str, name: str = "run.gcode") -> GcodeJob:
     """``run.gcode`` text as the printer runs it (comments stripped from commands); only a job
-    of ``;LAYER_START`` sections is one."""
-    g = parse_run_gcode(text)
+    of ``;LAYER_START`` sections is one. ``name``: the file's, for errors."""
+    g = parse_run_gcode(text, name)
     if not g.sectioned:
         raise ArchiveError("run.gcode has no ;LAYER_START sections: not a layer job")
     return GcodeJob(g.header, g.start, g.layers, g.end)
@@ -68,4 +68,4 @@ def read_archive(path: str | Path) -> GcodeJob:
                 fix="print needs a ChiTuBox-style zip (dlpprep build --format zip)",
             )
         text = as_text(read_member(z, "run.gcode", MAX_TEXT_BYTES))
-    return parse_gcode(text)
+    return parse_gcode(text, f"{p.name}: run.gcode")

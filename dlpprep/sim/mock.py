@@ -26,12 +26,13 @@ import threading
 import time
 import tty
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
 from dlpprep.errors import ArchiveError
-from dlpprep.export.reading import MAX_TEXT_BYTES, as_text, open_zip, read_member
+from dlpprep.export.reading import MAX_TEXT_BYTES, as_text, open_zip, read_member, text_lines
 from dlpprep.printer.protocol import command_word, dwell_s, param, parse_line
 from dlpprep.printer.ymodem import YmodemError, YmodemReceiver
 from dlpprep.sim.faults import Every, Faults
@@ -642,26 +643,29 @@ class MockPrinter:
             return []
         try:  # what was uploaded is the sender's: read it as the readers do, bounded
             with open_zip(self.storage / self.selected) as z:
-                gcode = as_text(read_member(z, "run.gcode", MAX_TEXT_BYTES)).splitlines()
+                text = as_text(read_member(z, "run.gcode", MAX_TEXT_BYTES))
+            gcode = text_lines(text, "run.gcode")  # a line at a time, its count checked
         except ArchiveError as e:
             return [f"Error:cannot run {self.selected}: {e}"]
-        js.update(running=True, paused=False, abort=False, pos=0, size=len(gcode))
+        js.update(running=True, paused=False, abort=False, pos=0, size=len(text))
         self._event("job_started", name=self.selected)
         self._job = threading.Thread(target=self._run_job, args=(gcode,), daemon=True)
         self._job.start()
         return []
 
-    def _run_job(self, lines: list[str]) -> None:
+    def _run_job(self, lines: Iterator[str]) -> None:
         js = self._job_state
         self._tl.job = True
         try:
-            for i, raw in enumerate(lines):
+            for raw in lines:
                 while js["paused"] and not js["abort"]:
                     time.sleep(0.01)
                 if js["abort"] or self._stop.is_set():
                     break
                 cmd = raw.split(";", 1)[0].strip()
-                js["pos"] = i + 1
+                # where M27 says the job is, as Marlin counts it: characters read with the
+                # line break (bytes, for the ASCII of real G-code)
+                js["pos"] = min(js["pos"] + len(raw) + 1, js["size"])
                 if cmd:
                     self._execute(cmd)
         except HostGone:
