@@ -829,6 +829,36 @@ def test_inflate_is_bounded_by_the_declared_frame():
     assert img.shape == (1000, 1000) and not img.any()
 
 
+@pytest.mark.parametrize(
+    "doc",
+    [b"[" * 200_000, b'{"a": [' + b"{}," * 900_000 + b"{}]}", b"{" + b" " * (64 << 20) + b"}"],
+    ids=["nested-200k-deep", "900k-objects", "over-64-MiB"],
+)
+def test_unreadable_or_oversized_dlpprep_json_is_ignored_as_a_record(archives, tmp_path, doc):
+    """dlpprep.json is a record, never trusted for geometry: one nested past the parser's
+    depth, of more arrays and objects than MAX_JSON_CONTAINERS or over MAX_JSON_BYTES is
+    ignored before it is parsed (not held as millions of objects): inspect reads the
+    archive from run.gcode and its layers, print falls back to the generic profile and
+    reaches the port (which does not exist here: exit 1, its own error line)."""
+    from dlpprep.export.reading import (
+        MAX_JSON_BYTES,
+        MAX_JSON_CONTAINERS,
+        dlpprep_doc,
+        read_member,
+    )
+
+    past = [len(doc) > MAX_JSON_BYTES, doc.count(b"{") > MAX_JSON_CONTAINERS, doc[:2] == b"[["]
+    assert sum(past) == 1  # each case past one limit: size, count, or the parser's depth
+    bad = rezip(archives["zip"], tmp_path / "j.zip", member_edit("dlpprep.json", doc))
+    with zipfile.ZipFile(bad) as z:
+        assert dlpprep_doc(set(z.namelist()), lambda n, limit: read_member(z, n, limit)) is None
+    r = run_cli("inspect", "-q", "--no-features", "--json", str(bad), cwd=tmp_path)
+    assert r.returncode in (0, 3), r.stderr  # 3: its findings, not a failure to read
+    assert "Traceback" not in r.stderr
+    r = run_cli("print", str(bad), "--port", "/dev/does-not-exist", cwd=tmp_path)
+    assert r.returncode == 1 and "cannot open printer port" in r.stderr, r.stderr
+
+
 def test_frame_larger_than_header_refused_before_decoding():
     from dlpprep.inspect.readers import decode_layer
 

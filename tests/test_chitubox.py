@@ -6,6 +6,7 @@ value of the key before it; ``antiAliasLevel`` is read (default 1); ``preview.pn
 from __future__ import annotations
 
 import io
+import json
 import zipfile
 
 import pytest
@@ -15,7 +16,14 @@ from PIL import Image
 
 from dlpprep.errors import ArchiveError
 from dlpprep.export import chitubox
-from dlpprep.export.reading import MAX_GCODE_LINES, MAX_LAYERS, _chunk_lines, text_lines
+from dlpprep.export.reading import (
+    MAX_GCODE_LINES,
+    MAX_JSON_BYTES,
+    MAX_JSON_CONTAINERS,
+    MAX_LAYERS,
+    _chunk_lines,
+    text_lines,
+)
 from dlpprep.inspect import open_archive
 from dlpprep.sim.synthetic import job_gcode
 
@@ -145,16 +153,25 @@ def test_run_gcode_past_its_line_or_layer_limit_is_refused(monkeypatch):
         chitubox.parse_run_gcode(plain)  # layers begun by M6054 alone count the same
 
 
-def test_the_largest_job_dlpprep_builds_reads_back_under_the_line_limit(tmp_path, write_job):
-    """dlpprep's own run.gcode at MAX_LAYERS layers stays under MAX_GCODE_LINES (lines per
-    layer measured on a built archive, its start and end blocks added once)."""
+def test_the_largest_job_dlpprep_builds_reads_back_under_the_readers_limits(tmp_path, write_job):
+    """dlpprep's own run.gcode at MAX_LAYERS layers stays under MAX_GCODE_LINES, and its
+    dlpprep.json under MAX_JSON_BYTES and MAX_JSON_CONTAINERS (per layer measured on a
+    built archive, what is not per layer added once)."""
     with zipfile.ZipFile(_build(tmp_path, write_job, "lines")) as z:
         lines = z.read("run.gcode").decode("ascii").splitlines()
+        doc = z.read("dlpprep.json")
     starts = [i for i, line in enumerate(lines) if line.startswith(";LAYER_START")]
     per_layer = starts[1] - starts[0]
     fixed = len(lines) - per_layer * len(starts)
     assert len(starts) >= 2 and per_layer <= 12
     assert per_layer * MAX_LAYERS + fixed <= MAX_GCODE_LINES
+    records = json.loads(doc)["layers"]
+    assert len(records) == len(starts)
+    one = max(len(json.dumps(r, indent=2)) + 2 for r in records)  # as written, or wider
+    assert len(doc) + one * (MAX_LAYERS - len(records)) <= MAX_JSON_BYTES
+    braces = doc.count(b"{") + doc.count(b"[")
+    per = max(json.dumps(r).count("{") + json.dumps(r).count("[") for r in records)
+    assert per * MAX_LAYERS + braces <= MAX_JSON_CONTAINERS
 
 
 def test_header_weight_is_volume_times_the_resin_profiles_density(tmp_path, write_job):

@@ -370,16 +370,15 @@ def read(path: Path) -> Archive:
     with open_zip(path) as zf:
         names = set(zf.namelist())
         gcode = as_text(read_member(zf, "run.gcode", MAX_TEXT_BYTES))
-        return read_layout(
-            path, "zip", gcode, names, lambda n: read_member(zf, n, MAX_MEMBER_BYTES)
-        )
+        return read_layout(path, "zip", gcode, names, lambda n, limit: read_member(zf, n, limit))
 
 
 def read_layout(
-    path: Path, fmt: str, gcode: str, names: set[str], read: Callable[[str], bytes]
+    path: Path, fmt: str, gcode: str, names: set[str], read: Callable[[str, int], bytes]
 ) -> Archive:
-    """An :class:`Archive` from ``run.gcode`` text and the entries ``names`` (``read`` gives
-    one's bytes): shared by the zip and the PNG folder."""
+    """An :class:`Archive` from ``run.gcode`` text and the entries ``names`` (``read(name,
+    limit)`` gives one's bytes, refused above ``limit``): shared by the zip and the PNG
+    folder."""
     g = parse_run_gcode(
         gcode, f"{path.name}: run.gcode" if fmt == "zip" else str(path / "run.gcode")
     )
@@ -403,7 +402,7 @@ def read_layout(
     hx = header_num(header, "resolutionX", lo=1, hi=MAX_SIDE_PX)
     hy = header_num(header, "resolutionY", lo=1, hi=MAX_SIDE_PX)
     limit = (int(hx), int(hy)) if hx is not None and hy is not None else None
-    h, w = decode_layer(read(layer_names[0]), layer_names[0], limit).shape
+    h, w = decode_layer(read(layer_names[0], MAX_MEMBER_BYTES), layer_names[0], limit).shape
     rx, ry = limit or (w, h)
     if (rx, ry) != (w, h):
         notes.append(f"header resolution {rx} × {ry} but layer images are {w} × {h}")

@@ -16,7 +16,7 @@ from pathlib import Path
 from dlpprep import __version__
 from dlpprep.export.chitubox import ChituboxZipWriter, layer_name, read_layout, run_gcode
 from dlpprep.export.common import ArchiveMeta, ArchiveTotals, dlpprep_json
-from dlpprep.export.reading import MAX_MEMBER_BYTES, MAX_TEXT_BYTES, Archive, as_text, read_file
+from dlpprep.export.reading import MAX_TEXT_BYTES, Archive, as_text, read_file
 from dlpprep.safety import (
     FOLDER_MARKER,
     TEMPORARIES,
@@ -104,5 +104,5 @@ def read(path: Path) -> Archive:
     """The description of a PNG folder (not its layers), as the ChiTuBox reader reads a zip."""
     gcode = as_text(read_file(path / "run.gcode", MAX_TEXT_BYTES))
     return read_layout(
-        path, "png", gcode, folder_files(path), lambda n: read_file(path / n, MAX_MEMBER_BYTES)
+        path, "png", gcode, folder_files(path), lambda n, limit: read_file(path / n, limit)
     )

@@ -30,7 +30,10 @@ except ImportError:  # pragma: no cover
     from zlib import decompressobj as _inflater
 
 MAX_MEMBER_BYTES = 1 << 30  # no layer PNG or G-code of a real job is a GiB compressed or not
-MAX_TEXT_BYTES = 256 << 20  # run.gcode, dlpprep.json
+MAX_TEXT_BYTES = 256 << 20  # run.gcode
+# dlpprep.json: ~200 B a layer, so 40 MB at MAX_LAYERS; its arrays and objects: one a layer
+MAX_JSON_BYTES = 64 << 20
+MAX_JSON_CONTAINERS = 4 * MAX_LAYERS
 MAX_INI_BYTES = 4 << 20  # SL1 config.ini, prusaslicer.ini: a few KB in real archives
 # a run.gcode's lines: 20 a layer at MAX_LAYERS (dlpprep writes 11 a layer). Its list of
 # commands holds ~60 B a line, so this bounds what parsing a short-lined file can take.
@@ -263,12 +266,18 @@ def decode_layer(
         raise ArchiveError(f"layer {name} is too large to decode: {e}") from None
 
 
-def dlpprep_doc(names: set[str], read: Callable[[str], bytes]) -> dict[str, Any] | None:
-    """dlpprep.json as a dict, or None when absent or unreadable (never trusted for geometry)."""
+def dlpprep_doc(names: set[str], read: Callable[[str, int], bytes]) -> dict[str, Any] | None:
+    """dlpprep.json as a dict (``read(name, limit)`` gives a member's bytes, refused above
+    ``limit``), or None when absent, unreadable, above ``MAX_JSON_BYTES`` or of more than
+    ``MAX_JSON_CONTAINERS`` arrays and objects (what it holds parsed is bounded). It is a
+    record, never trusted for geometry: one that cannot be read is ignored."""
     if "dlpprep.json" not in names:
         return None
     try:
-        doc = json.loads(read("dlpprep.json"))
+        data = read("dlpprep.json", MAX_JSON_BYTES)
+        if data.count(b"{") + data.count(b"[") > MAX_JSON_CONTAINERS:
+            return None
+        doc = json.loads(data)
         return doc if isinstance(doc, dict) else None
     except (ValueError, KeyError, RecursionError, ArchiveError):
         return None

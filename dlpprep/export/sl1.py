@@ -57,7 +57,6 @@ from dlpprep.export.reading import (
     MAX_INI_BYTES,
     MAX_LAYERS,
     MAX_MEMBER_BYTES,
-    MAX_TEXT_BYTES,
     Archive,
     as_text,
     decode_layer,
@@ -384,7 +383,7 @@ def _read(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
     mz = header_num(
         printer, "max_print_height", lo=0, lo_open=True, hi=10_000, where="prusaslicer.ini"
     )
-    dj = dlpprep_doc(names, lambda n: read_member(zf, n, MAX_TEXT_BYTES))
+    dj = dlpprep_doc(names, lambda n, limit: read_member(zf, n, limit))
     schedule = sl1_schedule(cfg, dj)
     return Archive(
         path=path,

@@ -6,7 +6,6 @@ options, shows progress on stderr and prints a one-paragraph summary.
 
 from __future__ import annotations
 
-import json
 import logging
 import sys
 from pathlib import Path
@@ -38,17 +37,17 @@ def _profile_for(
     archive: Path | None, printer: str | None, timeout: float | None
 ) -> PrinterProfile:
     """The printer profile: ``--printer``, else the one recorded in the archive, else generic."""
-    from dlpprep.export.reading import MAX_TEXT_BYTES, open_zip, read_member
+    from dlpprep.export.reading import dlpprep_doc, open_zip, read_member
 
     ref = printer
     if ref is None and archive is not None:
-        try:
+        try:  # no or unreadable record: generic
             with open_zip(archive) as z:
-                meta = json.loads(read_member(z, "dlpprep.json", MAX_TEXT_BYTES))
-            p = meta.get("printer")
-            ref = p.get("id") if isinstance(p, dict) else p if isinstance(p, str) else None
-        except (ArchiveError, ValueError, AttributeError):  # no or unreadable record: generic
-            ref = None
+                meta = dlpprep_doc(set(z.namelist()), lambda n, limit: read_member(z, n, limit))
+        except ArchiveError:
+            meta = None
+        p = (meta or {}).get("printer")
+        ref = p.get("id") if isinstance(p, dict) else p if isinstance(p, str) else None
     overrides = {"serial": {"timeout_s": timeout}} if timeout else None
     try:
         return load_printer(ref or DEFAULT_PRINTER, overrides)
