@@ -248,3 +248,44 @@ def test_stop_during_printer_timed_light_waits_out_one_piece_at_most(tmp_path):
         off = [e for e in m.events if e.kind == "light_off"]
         latency = off[0].t - asked[0]
         assert 0 <= latency <= 0.5 + 0.1, latency  # the 0.5 s piece under way, plus a line
+
+
+def test_a_reply_without_line_end_comes_in_bounded_pieces_on_a_real_pty():
+    """A printer (or a wrong baud rate) sending 1 MB with no line end, then ``ok``: the
+    host's reads stay within MAX_LINE_BYTES a line and its buffer does not grow with the
+    stream; the ``ok`` after it is read whole."""
+    import os
+    import tty
+
+    import serial
+
+    from dlpprep.printer.transport import MAX_LINE_BYTES, SerialTransport
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    noise = bytes(range(32, 127)) * (1_000_000 // 95)
+
+    def printer() -> None:
+        view = memoryview(noise + b"\r\nok\n")
+        while view:
+            view = view[os.write(master, view[:4096]) :]
+
+    writer = threading.Thread(target=printer, daemon=True)
+    t = SerialTransport(serial.serial_for_url(os.ttyname(slave), timeout=0.02))
+    try:
+        writer.start()
+        lines, most = [], 0
+        while not lines or lines[-1] != "ok":
+            line = t.readline(5.0)
+            assert line is not None, f"no line after {len(lines)} pieces"
+            lines.append(line)
+            most = max(most, len(t._buf))
+        writer.join(5.0)
+    finally:
+        t.close()
+        os.close(master)
+        os.close(slave)
+    assert all(len(line) <= MAX_LINE_BYTES for line in lines)
+    assert "".join(lines[:-1]) == noise.decode()  # nothing lost, cut into pieces
+    assert len(lines) == -(-len(noise) // MAX_LINE_BYTES) + 1
+    assert most < 2 * MAX_LINE_BYTES + 65536  # bounded by a line and one read, not the stream

@@ -28,6 +28,10 @@ except ImportError:  # Windows
     _PORT_ERRORS = (serial.SerialException, OSError)
 
 PORT_TIMEOUT_S = 0.02  # pyserial's read timeout: the longest a read blocks
+# the longest reply line kept whole (Marlin's are under 300 B, a file name in an M20 listing
+# included); past it the bytes so far are a line of their own, so a printer (or a wrong baud
+# rate) that sends without a line end cannot grow the buffer without bound
+MAX_LINE_BYTES = 4096
 
 LOST = (
     "connection to the printer lost ({detail}); check the cable and that the printer is on, "
@@ -108,13 +112,15 @@ class SerialTransport:
         return True
 
     def readline(self, timeout: float) -> str | None:
-        """One line (without its end), or None if no full line arrived within ``timeout`` s."""
+        """One line (without its end), or None if no full line arrived within ``timeout`` s;
+        a line longer than ``MAX_LINE_BYTES`` comes in pieces of that size."""
         deadline = time.monotonic() + timeout
         while True:
-            i = self._buf.find(b"\n")
-            if i >= 0:
-                raw = bytes(self._buf[:i])
-                del self._buf[: i + 1]
+            i = self._buf.find(b"\n", 0, MAX_LINE_BYTES + 1)
+            if i >= 0 or len(self._buf) > MAX_LINE_BYTES:
+                cut = i if i >= 0 else MAX_LINE_BYTES
+                raw = bytes(self._buf[:cut])
+                del self._buf[: cut + (i >= 0)]
                 return raw.decode("ascii", "replace").rstrip("\r")
             left = deadline - time.monotonic()
             if left <= 0:
