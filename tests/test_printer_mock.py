@@ -250,10 +250,11 @@ def test_stop_during_printer_timed_light_waits_out_one_piece_at_most(tmp_path):
         assert 0 <= latency <= 0.5 + 0.1, latency  # the 0.5 s piece under way, plus a line
 
 
-def test_a_reply_without_line_end_comes_in_bounded_pieces_on_a_real_pty():
-    """A printer (or a wrong baud rate) sending 1 MB with no line end, then ``ok``: the
-    host's reads stay within MAX_LINE_BYTES a line and its buffer does not grow with the
-    stream; the ``ok`` after it is read whole."""
+def test_a_reply_line_without_end_is_cut_and_its_rest_dropped_on_a_real_pty():
+    """A printer (or a wrong baud rate) sending 1 MB with no line end, then ``ok``: the host
+    reads it as one line of its first MAX_LINE_BYTES and drops the rest as it arrives (no
+    piece of it read as a line of its own, the buffer not growing with the stream); the
+    ``ok`` after it is read whole."""
     import os
     import tty
 
@@ -285,7 +286,5 @@ def test_a_reply_without_line_end_comes_in_bounded_pieces_on_a_real_pty():
         t.close()
         os.close(master)
         os.close(slave)
-    assert all(len(line) <= MAX_LINE_BYTES for line in lines)
-    assert "".join(lines[:-1]) == noise.decode()  # nothing lost, cut into pieces
-    assert len(lines) == -(-len(noise) // MAX_LINE_BYTES) + 1
+    assert lines == [noise[:MAX_LINE_BYTES].decode(), "ok"]
     assert most < 2 * MAX_LINE_BYTES + 65536  # bounded by a line and one read, not the stream

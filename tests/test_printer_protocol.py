@@ -344,3 +344,37 @@ def test_no_line_number_error_resends_at_once_without_a_timeout():
     link.drain()
     assert [s for s in ch.sent if s.startswith("N2 ")] == [frame(2, CMDS[1])] * 2
     assert link.stats.timeouts == 0 and link.stats.errors == 1
+
+
+class _Chunks:
+    """A port whose reads give ``data`` in the given chunk sizes (what a tty delivers)."""
+
+    def __init__(self, data: bytes, sizes: list[int]):
+        self.data, self.sizes = data, sizes or [1]
+
+    @property
+    def in_waiting(self) -> int:
+        return min(len(self.data), self.sizes[0])
+
+    def read(self, n: int) -> bytes:
+        out, self.data = self.data[:n], self.data[n:]
+        self.sizes = self.sizes[1:] or self.sizes
+        return out
+
+
+@given(
+    st.lists(st.binary(max_size=30).map(lambda b: b.replace(b"\n", b"")), max_size=8),
+    st.lists(st.integers(1, 13), max_size=20),
+)
+def test_readline_gives_each_line_cut_to_the_limit_however_it_arrives(lines, sizes):
+    """Every line comes back once, in order, cut to MAX_LINE_BYTES (here 8), its rest
+    dropped, whatever the sizes the bytes arrive in; then no line (None)."""
+    from unittest import mock
+
+    from dlpprep.printer import transport
+
+    with mock.patch.object(transport, "MAX_LINE_BYTES", 8):
+        t = SerialTransport(_Chunks(b"".join(x + b"\n" for x in lines), sizes))
+        got = [t.readline(0.05) for _ in range(len(lines) + 1)]
+    want = [x[:8].decode("ascii", "replace").rstrip("\r") for x in lines]
+    assert got == [*want, None]

@@ -28,9 +28,10 @@ except ImportError:  # Windows
     _PORT_ERRORS = (serial.SerialException, OSError)
 
 PORT_TIMEOUT_S = 0.02  # pyserial's read timeout: the longest a read blocks
-# the longest reply line kept whole (Marlin's are under 300 B, a file name in an M20 listing
-# included); past it the bytes so far are a line of their own, so a printer (or a wrong baud
-# rate) that sends without a line end cannot grow the buffer without bound
+# the longest reply line kept (Marlin's are under 300 B, a file name in an M20 listing
+# included): a longer one is cut there and the rest of it dropped up to its end, so a printer
+# (or a wrong baud rate) that sends without a line end cannot grow the buffer without bound,
+# and no piece of it is read as a line of its own (a piece that began "ok" would be an ok)
 MAX_LINE_BYTES = 4096
 
 LOST = (
@@ -47,6 +48,7 @@ class SerialTransport:
         self.name = name or getattr(port, "port", "") or "port"
         self.write_retries = write_retries
         self._buf = bytearray()
+        self._dropping = False  # the rest of a line cut at MAX_LINE_BYTES is being dropped
         self.bytes_out = 0
         self.bytes_in = 0
         self.write_retried = 0
@@ -113,15 +115,22 @@ class SerialTransport:
 
     def readline(self, timeout: float) -> str | None:
         """One line (without its end), or None if no full line arrived within ``timeout`` s;
-        a line longer than ``MAX_LINE_BYTES`` comes in pieces of that size."""
+        a line longer than ``MAX_LINE_BYTES`` is its first ``MAX_LINE_BYTES``, the rest of it
+        dropped as it arrives."""
         deadline = time.monotonic() + timeout
         while True:
-            i = self._buf.find(b"\n", 0, MAX_LINE_BYTES + 1)
-            if i >= 0 or len(self._buf) > MAX_LINE_BYTES:
-                cut = i if i >= 0 else MAX_LINE_BYTES
-                raw = bytes(self._buf[:cut])
-                del self._buf[: cut + (i >= 0)]
-                return raw.decode("ascii", "replace").rstrip("\r")
+            if self._dropping:
+                end = self._buf.find(b"\n")
+                del self._buf[: len(self._buf) if end < 0 else end + 1]
+                self._dropping = end < 0
+            if not self._dropping:
+                i = self._buf.find(b"\n", 0, MAX_LINE_BYTES + 1)
+                if i >= 0 or len(self._buf) > MAX_LINE_BYTES:
+                    cut = i if i >= 0 else MAX_LINE_BYTES
+                    raw = bytes(self._buf[:cut])
+                    del self._buf[: cut + 1]  # a cut line's byte past the cut is dropped too
+                    self._dropping = i < 0
+                    return raw.decode("ascii", "replace").rstrip("\r")
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
