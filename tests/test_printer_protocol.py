@@ -375,6 +375,6 @@ def test_readline_gives_each_line_cut_to_the_limit_however_it_arrives(lines, siz
 
     with mock.patch.object(transport, "MAX_LINE_BYTES", 8):
         t = SerialTransport(_Chunks(b"".join(x + b"\n" for x in lines), sizes))
-        got = [t.readline(0.05) for _ in range(len(lines) + 1)]
+        got = [t.readline(0.05) for _ in lines] + [t.readline(0.001)]  # then none waits
     want = [x[:8].decode("ascii", "replace").rstrip("\r") for x in lines]
     assert got == [*want, None]
