@@ -74,10 +74,14 @@ def check_layers(m: MockPrinter, job, first: int = 1) -> None:
 @pytest.mark.parametrize("style", ["no-ok", "ok"])
 def test_200_layers_with_spurious_resends_and_busy(archives, tmp_path, style):
     job = read_archive(archives["job200"])
-    # busy periods (real seconds) longer than the 0.3 s timeout: only busy: keeps them alive
-    faults = "resend=40,busy=400:0.5,seed=3"
+    # busy periods (real seconds) longer than the 0.6 s timeout: only busy: keeps them alive.
+    # The mock says busy: every 0.2 s of one (a fifth of it), so a host stalled for up to
+    # 0.4 s still sees one in time (a 0.3 s timeout with 0.1 s between left 0.2 s: one run
+    # in a loaded fresh venv timed out once)
+    faults = "resend=40,busy=400:1.0,seed=3"
+    cfg = load_printer("generic-dlp-1080p", {"serial": {"timeout_s": 0.6}}).serial
     with MockPrinter(tmp_path, faults, time_scale=1e5, resend_style=style) as m:
-        s = connect(m.port, serial_cfg())
+        s = connect(m.port, cfg)
         try:
             res = PrintRunner(s.link, job).run()
         finally:
