@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import io
+import json
 import os
 import shutil
 import signal
@@ -846,6 +847,7 @@ def test_unreadable_or_oversized_dlpprep_json_is_ignored_as_a_record(archives, t
         dlpprep_doc,
         read_member,
     )
+    from dlpprep.inspect import open_archive
 
     past = [len(doc) > MAX_JSON_BYTES, doc.count(b"{") > MAX_JSON_CONTAINERS, doc[:2] == b"[["]
     assert sum(past) == 1  # each case past one limit: size, count, or the parser's depth
@@ -853,8 +855,9 @@ def test_unreadable_or_oversized_dlpprep_json_is_ignored_as_a_record(archives, t
     with zipfile.ZipFile(bad) as z:
         assert dlpprep_doc(set(z.namelist()), lambda n, limit: read_member(z, n, limit)) is None
     r = run_cli("inspect", "-q", "--no-features", "--json", str(bad), cwd=tmp_path)
-    assert r.returncode in (0, 3), r.stderr  # 3: its findings, not a failure to read
-    assert "Traceback" not in r.stderr
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    want = open_archive(archives["zip"]).layer_count  # from run.gcode and the layer PNGs
+    assert json.loads(r.stdout)["layer_count"] == want
     r = run_cli("print", str(bad), "--port", "/dev/does-not-exist", cwd=tmp_path)
     assert r.returncode == 1 and "cannot open printer port" in r.stderr, r.stderr
 
