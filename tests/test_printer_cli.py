@@ -165,8 +165,8 @@ def _many_lines(src: Path, dst: Path) -> Path:
 
 
 def test_print_and_inspect_refuse_a_run_gcode_of_too_many_lines_before_parsing_it(job, tmp_path):
-    """A run.gcode within the byte limit but of millions of short lines (12 MB of "G1",
-    deflated to a few KB: parsed, each line would be a string of its own) is one error line
+    """A run.gcode within the byte limit but of millions of short lines (12 MB of "G1", a zip
+    of a few hundred KB: parsed, each line would be a string of its own) is one error line
     naming its line count, exit 2, before the port is opened and before it is parsed."""
     bad = _many_lines(job, tmp_path / "lines.zip")
     n = len(zipfile.ZipFile(bad).read("run.gcode").splitlines())
