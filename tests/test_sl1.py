@@ -314,3 +314,53 @@ def test_sl1s_pad_gets_the_fade_and_says_so(tmp_path, write_job):
     assert info["exposure"]["schedule"] == "prusa-sl1"
     assert info["exposure"]["burn_in_layers"] == 1
     assert [x["exposure_s"] for x in info["layers"][:2]] == [25.0, int(25000 - 23000 / 9) / 1000]
+
+
+def _directory_bytes(path: Path) -> int:
+    """A zip's central directory size as zipfile's own entries add up (46 B each + fields)."""
+    with zipfile.ZipFile(path) as z:
+        return sum(
+            46 + len(i.filename.encode()) + len(i.extra) + len(i.comment) for i in z.infolist()
+        )
+
+
+def test_the_zip_directory_limit_holds_the_longest_named_largest_job(tmp_path, write_job):
+    """The zip directory's size as the end record gives it (zip64's when there is one) is what
+    zipfile's entries add up to, for a dlpprep SL1 and a zip64 zip of 70 000 entries; an SL1
+    of the longest job name (its layer prefix cut to 64 characters) scaled to MAX_LAYERS
+    layers, each with a zip64 extra of 28 B, stays under MAX_CENTRAL_DIRECTORY_BYTES; past the
+    limit, opening is refused before zipfile reads the directory."""
+    from dlpprep.errors import ArchiveError
+    from dlpprep.export import reading
+
+    job = {
+        "name": "n" * 200,
+        "printer": "prusa-sl1s",
+        "printer_overrides": {"projector": {"resolution_px": [200, 160]}},
+        "object": {"box": {"size_mm": [4, 4, 0.3]}},
+        "layer_um": 50,
+    }
+    run_cli("build", write_job(job), "-q", "--no-check", "-o", tmp_path / "long.sl1s", check=True)
+    sl1 = tmp_path / "long.sl1s"
+    z64 = tmp_path / "z64.zip"
+    with zipfile.ZipFile(z64, "w") as z:
+        for i in range(70_000):  # past 65 535 entries: the end record defers to zip64's
+            z.writestr(str(i), b"")
+    for p in (sl1, z64):
+        assert reading.central_directory_bytes(p) == _directory_bytes(p), p.name
+    with zipfile.ZipFile(sl1) as z:
+        layers = [i for i in z.infolist() if re.fullmatch(r"n{64}\d{5}\.png", i.filename)]
+        each = max(46 + len(i.filename) + len(i.extra) for i in layers) + 28
+    assert len(layers) == 6
+    fixed = _directory_bytes(sl1) - sum(46 + len(i.filename) + len(i.extra) for i in layers)
+    assert fixed + each * reading.MAX_LAYERS <= reading.MAX_CENTRAL_DIRECTORY_BYTES
+    limit = _directory_bytes(z64) - 1
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(reading, "MAX_CENTRAL_DIRECTORY_BYTES", limit)
+        with pytest.raises(
+            ArchiveError, match=f"z64.zip: its zip directory is {limit + 1:,} bytes"
+        ):
+            reading.open_zip(z64)
+        mp.setattr(reading, "MAX_CENTRAL_DIRECTORY_BYTES", limit + 1)
+        with reading.open_zip(z64) as z:
+            assert len(z.namelist()) == 70_000

@@ -30,6 +30,9 @@ except ImportError:  # pragma: no cover
     from zlib import decompressobj as _inflater
 
 MAX_MEMBER_BYTES = 1 << 30  # no layer PNG or G-code of a real job is a GiB compressed or not
+# a zip's central directory: 46 B an entry plus its name and extras; MAX_LAYERS layers with
+# SL1 names of the longest prefix (64 characters) and zip64 extras take under 30 MB
+MAX_CENTRAL_DIRECTORY_BYTES = 48 << 20
 MAX_TEXT_BYTES = 256 << 20  # run.gcode
 # dlpprep.json: ~200 B a layer, so 40 MB at MAX_LAYERS; its arrays and objects: one a layer
 MAX_JSON_BYTES = 64 << 20
@@ -95,11 +98,51 @@ class Archive:
 
 
 def open_zip(path: Path) -> zipfile.ZipFile:
-    """A zip archive opened for reading; a damaged one is a one-line :class:`ArchiveError`."""
+    """A zip archive opened for reading; a damaged one is a one-line :class:`ArchiveError`,
+    as is one whose central directory (which ``zipfile`` parses whole on opening, ~0.5 KB of
+    memory an entry) is over ``MAX_CENTRAL_DIRECTORY_BYTES``."""
+    size = central_directory_bytes(path)
+    if size is not None and size > MAX_CENTRAL_DIRECTORY_BYTES:
+        raise ArchiveError(
+            f"{path.name}: its zip directory is {size:,} bytes, above the limit of "
+            f"{MAX_CENTRAL_DIRECTORY_BYTES:,} (no job of {MAX_LAYERS:,} layers needs as many)",
+            fix="this is not an archive of a print job",
+        )
     try:
         return zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
         raise ArchiveError(f"{path.name} is not a readable zip archive: {e}") from None
+
+
+_EOCD = struct.Struct("<4s4H2LH")  # end of central directory record (APPNOTE 4.3.16)
+_ZIP64_LOCATOR = struct.Struct("<4sLQL")  # zip64 end of central directory locator (4.3.15)
+_ZIP64_EOCD = struct.Struct("<4sQ2H2L4Q")  # zip64 end of central directory record (4.3.14)
+
+
+def central_directory_bytes(path: Path) -> int | None:
+    """The size (bytes) a zip's end record gives its central directory (the zip64 record's,
+    when the end record defers to it), or None when no end record is found: then ``zipfile``
+    itself decides, and refuses."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, 2)
+            end = f.tell()
+            start = max(0, end - _EOCD.size - 0xFFFF)  # the record, then a comment of ≤ 64 KB
+            f.seek(start)
+            tail = f.read()
+            at = tail.rfind(b"PK\x05\x06")
+            if at < 0 or len(tail) - at < _EOCD.size:
+                return None
+            size = _EOCD.unpack_from(tail, at)[5]
+            loc = at - _ZIP64_LOCATOR.size
+            if loc >= 0 and tail[loc : loc + 4] == b"PK\x06\x07":
+                f.seek(_ZIP64_LOCATOR.unpack_from(tail, loc)[2])
+                rec = f.read(_ZIP64_EOCD.size)
+                if len(rec) == _ZIP64_EOCD.size and rec[:4] == b"PK\x06\x06":
+                    return _ZIP64_EOCD.unpack(rec)[8]  # as zipfile reads it: zip64's, if any
+            return None if size == 0xFFFFFFFF else size  # deferred to a record not found
+    except OSError:
+        return None
 
 
 def read_member(zf: zipfile.ZipFile, name: str, limit: int) -> bytes:
