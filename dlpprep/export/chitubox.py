@@ -230,11 +230,18 @@ def parse_header(gcode: str, name: str = "run.gcode") -> dict[str, str]:
     (``name``: the file's, for errors)."""
     out: dict[str, str] = {}
     for line in text_lines(gcode, name):
-        if not line.startswith(";") or ":" not in line:
+        if not _header_item(line, out):
             break
-        key, _, value = line[1:].partition(":")
-        out[key.strip()] = value.strip()
     return out
+
+
+def _header_item(line: str, header: dict[str, str]) -> bool:
+    """Put a ``;key:value`` line into ``header``; False for a line that ends the header."""
+    if not line.startswith(";") or ":" not in line:
+        return False
+    key, _, value = line[1:].partition(":")
+    header[key.strip()] = value.strip()
+    return True
 
 
 # ------------------------------------------------------------------------------ reading
@@ -301,9 +308,11 @@ def parse_run_gcode(text: str, name: str = "run.gcode") -> RunGcode:
     layers is an :class:`ArchiveError` naming ``name`` (what it holds parsed is bounded)."""
     lines = text_lines(text, name)  # checks the line count before any is made
     sectioned = _LAYER_START.search(text) is not None
-    g = RunGcode(parse_header(text, name), [], [], [], sectioned)
-    section, layer, light, z = "body", None, False, None
+    g = RunGcode({}, [], [], [], sectioned)
+    section, layer, light, z, in_header = "body", None, False, None, True
     for raw in lines:
+        if in_header:  # the header is read in the same pass (parse_header's rule)
+            in_header = _header_item(raw, g.header)
         line = raw.strip()
         if line[:1] == ";":  # a comment: a section marker, the layer's height, or nothing
             marker = next((m for m in _MARKERS if line.startswith(m[0], 1)), None)
