@@ -23,6 +23,7 @@ import zipfile
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -853,7 +854,7 @@ def test_unreadable_or_oversized_dlpprep_json_is_ignored_as_a_record(archives, t
     assert sum(past) == 1  # each case past one limit: size, count, or the parser's depth
     bad = rezip(archives["zip"], tmp_path / "j.zip", member_edit("dlpprep.json", doc))
     with zipfile.ZipFile(bad) as z:
-        assert dlpprep_doc(set(z.namelist()), lambda n, limit: read_member(z, n, limit)) is None
+        assert dlpprep_doc(set(z.namelist()), partial(read_member, z)) is None
     r = run_cli("inspect", "-q", "--no-features", "--json", str(bad), cwd=tmp_path)
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     want = open_archive(archives["zip"]).layer_count  # from run.gcode and the layer PNGs

@@ -24,6 +24,7 @@ import re
 import unicodedata
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -379,7 +380,7 @@ def read(path: Path) -> Archive:
     with open_zip(path) as zf:
         names = set(zf.namelist())
         gcode = as_text(read_member(zf, "run.gcode", MAX_TEXT_BYTES))
-        return read_layout(path, "zip", gcode, names, lambda n, limit: read_member(zf, n, limit))
+        return read_layout(path, "zip", gcode, names, partial(read_member, zf))
 
 
 def read_layout(

@@ -38,6 +38,7 @@ import re
 import time
 import tomllib
 import zipfile
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -383,7 +384,7 @@ def _read(path: Path, zf: zipfile.ZipFile, names: set[str]) -> Archive:
     mz = header_num(
         printer, "max_print_height", lo=0, lo_open=True, hi=10_000, where="prusaslicer.ini"
     )
-    dj = dlpprep_doc(names, lambda n, limit: read_member(zf, n, limit))
+    dj = dlpprep_doc(names, partial(read_member, zf))
     schedule = sl1_schedule(cfg, dj)
     return Archive(
         path=path,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from functools import partial
 from pathlib import Path
 
 import click
@@ -43,7 +44,7 @@ def _profile_for(
     if ref is None and archive is not None:
         try:  # no or unreadable record: generic
             with open_zip(archive) as z:
-                meta = dlpprep_doc(set(z.namelist()), lambda n, limit: read_member(z, n, limit))
+                meta = dlpprep_doc(set(z.namelist()), partial(read_member, z))
         except ArchiveError:
             meta = None
         p = (meta or {}).get("printer")
