@@ -6,6 +6,7 @@ import struct
 import subprocess
 import sys
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -49,6 +50,23 @@ def write_job(tmp_path: Path):
         return path
 
     return _write
+
+
+def rezip(
+    src: Path,
+    dst: Path,
+    edit: Callable[[str, bytes], bytes],
+    deflate: frozenset[str] | set[str] = frozenset(),
+) -> Path:
+    """Copy a zip member by member through ``edit(name, data)``; the members named in
+    ``deflate`` deflated, the others stored as in src."""
+    with zipfile.ZipFile(src) as zi, zipfile.ZipFile(dst, "w") as zo:
+        for info in zi.infolist():
+            data = edit(info.filename, zi.read(info))
+            if info.filename in deflate:
+                info.compress_type = zipfile.ZIP_DEFLATED
+            zo.writestr(info, data)
+    return dst
 
 
 def flip_member_bytes(src: Path, dst: Path, member: str, at: list[int]) -> Path:

@@ -36,7 +36,7 @@ from hypothesis import strategies as st
 from dlpprep.cli import cli
 from dlpprep.errors import DlpprepError
 from dlpprep.safety import SIGNATURE
-from tests.conftest import REPO, flip_member_bytes, run_cli, small_printer
+from tests.conftest import REPO, flip_member_bytes, rezip, run_cli, small_printer
 
 NAN, INF = float("nan"), float("inf")
 
@@ -98,14 +98,6 @@ def archives(tmp_path_factory) -> dict[str, Path]:
         run_cli("build", job, "-q", "--no-check", "-o", d / f"a.{fmt}", check=True)
         out[fmt] = d / f"a.{fmt}"
     return out
-
-
-def rezip(src: Path, dst: Path, edit: Callable[[str, bytes], bytes]) -> Path:
-    """Copy a zip member by member through ``edit(name, data)`` (stored, like the original)."""
-    with zipfile.ZipFile(src) as zi, zipfile.ZipFile(dst, "w") as zo:
-        for info in zi.infolist():
-            zo.writestr(info, edit(info.filename, zi.read(info)))
-    return dst
 
 
 def header_edit(key: str, value: str) -> Callable[[str, bytes], bytes]:

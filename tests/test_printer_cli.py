@@ -15,7 +15,7 @@ import pytest
 from dlpprep.export.reading import MAX_GCODE_LINES
 from dlpprep.sim.mock import MockPrinter
 from dlpprep.sim.synthetic import write_archive
-from tests.conftest import flip_member_bytes
+from tests.conftest import flip_member_bytes, rezip
 
 DLPPREP = [sys.executable, "-m", "dlpprep"]
 
@@ -111,10 +111,7 @@ def test_bad_inputs_exit_2(tmp_path):
 
 def _damaged_gcode(src: Path, dst: Path) -> Path:
     """src with run.gcode deflated and bytes inside its stream flipped (it no longer decodes)."""
-    with zipfile.ZipFile(src) as z, zipfile.ZipFile(dst, "w") as out:
-        for info in z.infolist():
-            kind = zipfile.ZIP_DEFLATED if info.filename == "run.gcode" else info.compress_type
-            out.writestr(info.filename, z.read(info), compress_type=kind)
+    rezip(src, dst, lambda _name, data: data, deflate={"run.gcode"})
     return flip_member_bytes(dst, dst, "run.gcode", list(range(8, 24)))
 
 
@@ -155,13 +152,8 @@ def test_print_refuses_damaged_or_oversized_gcode_before_opening_the_port(job, t
 
 def _many_lines(src: Path, dst: Path) -> Path:
     """src with MAX_GCODE_LINES more lines of "G1" at the end of its run.gcode, deflated."""
-    with zipfile.ZipFile(src) as z, zipfile.ZipFile(dst, "w") as out:
-        for info in z.infolist():
-            data = z.read(info)
-            if info.filename == "run.gcode":
-                data += b"G1\n" * MAX_GCODE_LINES
-            out.writestr(info.filename, data, compress_type=zipfile.ZIP_DEFLATED)
-    return dst
+    more = b"G1\n" * MAX_GCODE_LINES
+    return rezip(src, dst, lambda n, data: data + more if n == "run.gcode" else data, {"run.gcode"})
 
 
 def test_print_and_inspect_refuse_a_run_gcode_of_too_many_lines_before_parsing_it(job, tmp_path):
