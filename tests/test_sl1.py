@@ -316,12 +316,15 @@ def test_sl1s_pad_gets_the_fade_and_says_so(tmp_path, write_job):
     assert [x["exposure_s"] for x in info["layers"][:2]] == [25.0, int(25000 - 23000 / 9) / 1000]
 
 
+def _entry_bytes(info: zipfile.ZipInfo) -> int:
+    """One central directory entry's size: 46 B and its name, extra field and comment."""
+    return 46 + len(info.filename.encode()) + len(info.extra) + len(info.comment)
+
+
 def _directory_bytes(path: Path) -> int:
-    """A zip's central directory size as zipfile's own entries add up (46 B each + fields)."""
+    """A zip's central directory size as zipfile's own entries add up."""
     with zipfile.ZipFile(path) as z:
-        return sum(
-            46 + len(i.filename.encode()) + len(i.extra) + len(i.comment) for i in z.infolist()
-        )
+        return sum(_entry_bytes(i) for i in z.infolist())
 
 
 def test_the_zip_directory_limit_holds_the_longest_named_largest_job(tmp_path, write_job):
@@ -350,9 +353,9 @@ def test_the_zip_directory_limit_holds_the_longest_named_largest_job(tmp_path, w
         assert reading.central_directory_bytes(p) == _directory_bytes(p), p.name
     with zipfile.ZipFile(sl1) as z:
         layers = [i for i in z.infolist() if re.fullmatch(r"n{64}\d{5}\.png", i.filename)]
-        each = max(46 + len(i.filename) + len(i.extra) for i in layers) + 28
+        each = max(_entry_bytes(i) for i in layers) + 28
     assert len(layers) == 6
-    fixed = _directory_bytes(sl1) - sum(46 + len(i.filename) + len(i.extra) for i in layers)
+    fixed = _directory_bytes(sl1) - sum(_entry_bytes(i) for i in layers)
     assert fixed + each * reading.MAX_LAYERS <= reading.MAX_CENTRAL_DIRECTORY_BYTES
     limit = _directory_bytes(z64) - 1
     with pytest.MonkeyPatch.context() as mp:
